@@ -1,0 +1,30 @@
+# Two commands set up everything on a fresh clone: `make demo` and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+DEMO_OUT ?= demo_out
+
+.PHONY: demo test install clean bench
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test,cluster]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/jturbo info
+	$(VENV)/bin/jturbo plot --out $(DEMO_OUT)/gt35v_map.png --force
+	@echo "wrote $(DEMO_OUT)/gt35v_map.png"
+
+test: $(STAMP)
+	$(PY) -m pytest -n 2 --dist loadfile -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/batch_fit.py
+
+clean:
+	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache

@@ -1,0 +1,54 @@
+"""Exceptions shared by the whole package.
+
+Every error raised for bad user input names *where* (file, line/row, column) and *what was expected*,
+so that a user can fix the file without reading a traceback.
+"""
+
+from __future__ import annotations
+
+
+class JturboError(Exception):
+    """Base class of all errors jturbo raises on purpose."""
+
+
+class MapValidationError(JturboError, ValueError):
+    """A map (file or arrays) is malformed.
+
+    Attributes mirror the message so that programs can act on them.
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        *,
+        path: str | None = None,
+        line: int | None = None,
+        row: int | None = None,
+        column: str | None = None,
+        expected: str | None = None,
+    ):
+        self.problem = problem
+        self.path = path
+        self.line = line
+        self.row = row
+        self.column = column
+        self.expected = expected
+        where = []
+        if path is not None:
+            where.append(str(path))
+        if line is not None:
+            where.append(f"line {line}")
+        if row is not None:
+            where.append(f"data row {row}")
+        if column is not None:
+            where.append(f"column '{column}'")
+        msg = problem
+        if expected:
+            msg += f" (expected {expected})"
+        if where:
+            msg = ", ".join(where) + ": " + msg
+        super().__init__(msg)
+
+
+class FitError(JturboError, RuntimeError):
+    """A fit failed (NaN residuals, singular problem, no convergence) and the caller asked to be told."""
