@@ -3,6 +3,7 @@
 from jturbo import _config  # noqa: F401  (enables float64 before any array is made)
 from jturbo.errors import FitError, JturboError, MapValidationError
 from jturbo.maps import CompressorMap, TurbineMap
+from jturbo.io import read_map, write_map
 
 __version__ = "0.1.0"
 
@@ -12,5 +13,7 @@ __all__ = [
     "FitError",
     "JturboError",
     "MapValidationError",
+    "read_map",
+    "write_map",
     "__version__",
 ]

@@ -475,15 +475,15 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
             continue
         bad = np.flatnonzero(test(np.asarray(a)))
         if bad.size:
-            raise MapValidationError(f"value {np.asarray(a)[bad[0]]!r} is out of range", column=cols[f],
-                                     expected=expected, **where(bad[0]))
+            raise MapValidationError(f"value {float(np.asarray(a)[bad[0]])!r} is out of range",
+                                     column=cols[f], expected=expected, **where(bad[0]))
     if m.n_points == 0:
         raise MapValidationError("the map has no data rows", path=path, expected="at least 2 points")
     for i, n in enumerate(m.line_sizes):
         if n < 2:
             j = int(np.flatnonzero(np.asarray(m.line) == i)[0])
             raise MapValidationError(
-                f"speed line at {cols['speed']} = {np.asarray(m.speed)[j]!r} has only {n} point",
+                f"speed line at {cols['speed']} = {float(np.asarray(m.speed)[j])!r} has only {n} point",
                 column=cols["speed"], expected="at least 2 points per speed line", **where(j))
     table = np.column_stack([np.asarray(getattr(m, f)) for f in cols])
     _, first, counts = np.unique(table, axis=0, return_index=True, return_counts=True)
@@ -491,8 +491,9 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
         dup_rows = [i for i in range(m.n_points) if not np.isin(i, first)]
         i = dup_rows[0]
         j = int(np.flatnonzero((table == table[i]).all(axis=1))[0])
-        raise MapValidationError(f"point duplicates data row {j + 1}", expected="distinct points",
-                                 **where(i))
+        first_at = "" if file_lines is None else f" (line {int(file_lines[j])})"
+        raise MapValidationError(f"point duplicates data row {j + 1}{first_at}",
+                                 expected="distinct points", **where(i))
 
     warns = []
     if not m.meta.has_reference:

@@ -1,0 +1,52 @@
+"""Arguments and helpers shared by the CLI commands (loading the input map, output checks, warnings)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from jturbo.data import sample_path
+from jturbo.io import FORMATS, check_output_path, read_map
+from jturbo.maps import KINDS
+
+
+def add_input_arguments(p) -> None:
+    """``[PATH] [--format F] [--kind K]``: the map to read (default: the bundled sample map)."""
+    p.add_argument("path", nargs="?", metavar="PATH",
+                   help="map file (canonical CSV or SAE text); default: the bundled GT35V sample map")
+    p.add_argument("--format", choices=FORMATS, default=None,
+                   help="input format (default: from the content, then the extension)")
+    p.add_argument("--kind", choices=KINDS, default=None,
+                   help="map kind, for files that do not state it")
+
+
+def add_output_arguments(p, what: str) -> None:
+    p.add_argument("--out", required=True, metavar="FILE", help=f"{what} to write")
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+
+
+def input_path(args) -> Path:
+    return Path(args.path) if args.path else sample_path()
+
+
+def load(args):
+    """``(map, path)`` for the command's input arguments; warnings go to stderr."""
+    path = input_path(args)
+    return read_map(path, format=args.format, kind=args.kind), path
+
+
+def prepare_output(args) -> Path:
+    """The ``--out`` path, its folder created; fails early if it exists and ``--force`` is not given."""
+    out = Path(args.out)
+    if out.parent != Path("") and not out.parent.exists():
+        out.parent.mkdir(parents=True)
+    return check_output_path(out, overwrite=args.force)
+
+
+def warn(message: str) -> None:
+    print(f"jturbo: warning: {message}", file=sys.stderr)
+
+
+def warn_all(m) -> None:
+    for w in m.warnings:
+        warn(w)
