@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_OUT ?= demo_out
 
-.PHONY: demo test install clean bench
+.PHONY: demo test install clean bench bench-compare
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,12 +19,16 @@ demo: $(STAMP)
 	$(VENV)/bin/jturbo info
 	$(VENV)/bin/jturbo plot --out $(DEMO_OUT)/gt35v_map.png --force
 	@echo "wrote $(DEMO_OUT)/gt35v_map.png"
+	$(VENV)/bin/jturbo compare --out $(DEMO_OUT)/compare-$$(date +%Y%m%d-%H%M%S)
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 --dist loadfile -q
 
 bench: $(STAMP)
 	$(PY) benchmarks/batch_fit.py
+
+bench-compare: $(STAMP)
+	$(PY) benchmarks/compare.py
 
 clean:
 	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache

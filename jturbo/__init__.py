@@ -4,6 +4,7 @@ from jturbo import _config  # noqa: F401  (enables float64 before any array is m
 from jturbo.errors import FitError, JturboError, MapValidationError
 from jturbo.maps import CompressorMap, TurbineMap
 from jturbo.io import read_map, write_map
+from jturbo.api import fit
 
 __version__ = "0.1.0"
 
@@ -13,6 +14,7 @@ __all__ = [
     "FitError",
     "JturboError",
     "MapValidationError",
+    "fit",
     "read_map",
     "write_map",
     "__version__",

@@ -11,10 +11,11 @@ class JturboError(Exception):
     """Base class of all errors jturbo raises on purpose."""
 
 
-class MapValidationError(JturboError, ValueError):
-    """A map (file or arrays) is malformed.
+class InputValidationError(JturboError, ValueError):
+    """Malformed user input (a file or arrays): the message names where and what was expected.
 
-    Attributes mirror the message so that programs can act on them.
+    ``path``, ``line`` (file line number), ``row`` (1-based data row), ``column`` and ``expected`` are kept
+    as attributes so that programs can act on them.
     """
 
     def __init__(
@@ -48,6 +49,18 @@ class MapValidationError(JturboError, ValueError):
         if where:
             msg = ", ".join(where) + ": " + msg
         super().__init__(msg)
+
+
+class MapValidationError(InputValidationError):
+    """A map (file or arrays) is malformed."""
+
+
+class TimeSeriesValidationError(InputValidationError):
+    """A time series (file or arrays) is malformed: names the file, line, data row and channel."""
+
+
+class TraceValidationError(InputValidationError):
+    """A cylinder-pressure trace or engine-description file (or arrays) is malformed."""
 
 
 class FitError(JturboError, RuntimeError):

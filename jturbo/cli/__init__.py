@@ -17,7 +17,7 @@ from jturbo import __version__
 from jturbo.errors import JturboError
 
 #: command modules, in the order ``jturbo --help`` lists them
-_COMMANDS = ("info", "plot", "convert")
+_COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator")
 
 EXIT_OK = 0
 EXIT_ERROR = 2

@@ -1,0 +1,110 @@
+"""``jturbo actuator identify DATA.csv... --out DIR [--json]``: identify the wastegate actuator model.
+
+Reads one or several time-series CSV files (channels ``time_s``, ``pwm_pct``, ``supply_voltage_V`` and
+any of ``p_ambient_Pa``, ``p_tank_Pa``, ``p_actuator_Pa``, ``position_mm``), fits all actuator
+parameters jointly (:func:`jturbo.actuator.identify.identify`), tests whether Dahl hysteresis is needed
+(:func:`jturbo.actuator.identify.hysteresis_test`; if so the Dahl model is fitted as well and becomes
+the result) and writes ``DIR/actuator_identification.json`` plus figures. ``--json`` prints
+``{"converged", "params", "param_std", "rmse", "hysteresis_needed"}``. Exit code 0 when the fit
+converged, 1 when it did not (results are still written), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+OUT_JSON = "actuator_identification.json"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "actuator", help="wastegate actuator tools (identification from time series)",
+        description="Wastegate vacuum-actuator model tools.")
+    sub = p.add_subparsers(dest="actuator_command", metavar="SUBCOMMAND", required=True)
+    q = sub.add_parser(
+        "identify", help="fit the actuator model to measured time series",
+        description="Fit all actuator parameters jointly to one or several experiments (CSV time series), "
+                    "with standard errors, and decide whether Dahl hysteresis is needed.")
+    q.add_argument("paths", nargs="+", metavar="DATA.csv", help="time-series CSV files")
+    q.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    q.add_argument("--json", action="store_true", help="print the result summary as one JSON object")
+    q.add_argument("--force", action="store_true", help="replace existing output files")
+    q.add_argument("--output-step", type=float, default=0.005, metavar="S",
+                   help="residual sampling step in seconds (default 0.005; inputs are used at full rate)")
+    q.add_argument("--max-steps", type=int, default=80, help="Levenberg-Marquardt iteration limit")
+    q.add_argument("--no-hysteresis-test", action="store_true", help="skip the Dahl hysteresis test")
+    q.add_argument("--no-figures", action="store_true", help="do not write figures")
+    q.set_defaults(handler=run_identify)
+
+
+def _outputs(out: Path, stems, figures: bool):
+    files = [out / OUT_JSON]
+    if figures:
+        files += [out / "static_maps.png"] + [out / f"validation_{s}.png" for s in stems]
+    return files
+
+
+def run_identify(args) -> int:
+    from jturbo.actuator.identify import hysteresis_test, identify, predict_series
+    from jturbo.io.atomic import OutputExistsError, atomic_write_text
+    from jturbo.io.timeseries import read_actuator_experiment
+
+    paths = [Path(p) for p in args.paths]
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(20, "output path is not a folder", str(out))
+    stems = [p.stem for p in paths]
+    figures = not args.no_figures
+    if not args.force:
+        for f in _outputs(out, stems, figures):
+            if f.exists():
+                raise OutputExistsError(f)
+    series = [read_actuator_experiment(p).with_meta(path=str(p)) for p in paths]
+    out.mkdir(parents=True, exist_ok=True)
+
+    fit = identify(series, output_step_s=args.output_step, max_steps=args.max_steps)
+    final = fit
+    hyst = None
+    if not args.no_hysteresis_test:
+        hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps)
+        if hyst.needed and hyst.fit_with is not None:
+            final = hyst.fit_with
+    summary = {
+        "converged": bool(final.converged),
+        "params": {k: float(v) for k, v in final.params.items()},
+        "param_std": {k: float(v) for k, v in final.param_std.items()},
+        "rmse": {k: float(v) for k, v in final.rmse.items()},
+        "hysteresis_needed": None if hyst is None else bool(hyst.needed),
+    }
+    report = {
+        **summary,
+        "files": [str(p) for p in paths],
+        "synthetic_inputs": [bool(s.is_synthetic) for s in series],
+        "fit": final.to_dict(),
+        "fit_without_dahl": fit.to_dict(),
+        "hysteresis_test": None if hyst is None else hyst.to_dict(),
+    }
+    atomic_write_text(out / OUT_JSON, json.dumps(report, indent=2) + "\n", overwrite=args.force)
+    if figures:
+        from jturbo.actuator.plot import plot_static_maps, plot_validation
+        from jturbo.actuator.reference import REFERENCE_CONSTANTS
+        from jturbo.plot import save_figure
+
+        save_figure(plot_static_maps(final.params, REFERENCE_CONSTANTS, synthetic=any(s.is_synthetic for s in series)),
+                    out / "static_maps.png", overwrite=args.force)
+        for s, stem, pt0 in zip(series, stems, final.p_tank0_kPa):
+            sim = predict_series(final.params, s, p_tank0_kPa=pt0, dahl=final.dahl)
+            save_figure(plot_validation(s, sim), out / f"validation_{stem}.png", overwrite=args.force)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"wrote {out / OUT_JSON}: converged={summary['converged']}, "
+              f"hysteresis_needed={summary['hysteresis_needed']}, rmse=" +
+              ", ".join(f"{k} {v:.4g}" for k, v in summary["rmse"].items()))
+    if not final.converged:
+        print(f"jturbo: warning: the actuator identification did not converge ({final.termination})",
+              file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,187 @@
+"""``jturbo compare [PATH] [--families all|a,b] [--protocols all|a,b] --out DIR [--force] [--json]``.
+
+Runs :func:`jturbo.lab.compare` on a map and writes :func:`jturbo.lab.report.write_report` into a NEW
+folder ``DIR``: ``metrics.csv``, ``sanity.csv``, ``residuals.csv``, ``comparison.json``, ``report.md``
+and the PNG figures. Everything is written into a temporary folder beside ``DIR`` first and renamed into
+place at the end, so ``DIR`` either does not exist or is complete. An existing non-empty ``DIR`` is
+refused unless ``--force`` (then it is replaced, again by a rename). Progress goes to stderr (tqdm);
+``--json`` prints one JSON object on stdout::
+
+    {"metrics": [{"family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n",
+                  "status", "message", "converged", "n_fits"}, ...],
+     "sanity":  [{"family", "check", "value", "passed", "message"}, ...],
+     "protocols": [...], "failures": [...], "map": {...}, "out": DIR}
+
+(efficiency errors in percentage points; non-finite numbers as ``null``). Without ``--json`` the
+ranking table is printed.
+
+Families are compared, and figures drawn, in ``--workers`` processes at once (default: the CPU cores, at
+most 4; :mod:`jturbo.lab.parallel`); the results do not depend on it.
+
+JAX's persistent compilation cache is enabled (:func:`enable_compilation_cache`): the first run compiles
+(cold), later runs load the compiled solvers from ``~/.cache/jturbo/jax`` (``$JTURBO_JAX_CACHE``
+overrides the folder; ``JTURBO_JAX_CACHE=off`` disables it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from jturbo.cli._common import add_input_arguments, input_path, warn, warn_all
+from jturbo.errors import JturboError
+
+CACHE_ENV = "JTURBO_JAX_CACHE"
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "jturbo" / "jax"
+
+
+def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
+    """Turn on JAX's persistent compilation cache (every compilation is stored, however quick).
+
+    Folder: ``path``, else ``$JTURBO_JAX_CACHE``, else ``~/.cache/jturbo/jax`` (``$XDG_CACHE_HOME`` honoured);
+    ``JTURBO_JAX_CACHE=off`` disables it. Returns the folder, or ``None`` when disabled or not writable.
+    """
+    import jax
+
+    env = os.environ.get(CACHE_ENV)
+    if path is None and env is not None and env.strip().lower() in ("off", "0", "no", "none", ""):
+        return None
+    folder = Path(path or env or default_cache_dir()).expanduser()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    try:  # JAX decides once per process whether the cache is used: make it decide again
+        from jax._src import compilation_cache
+
+        compilation_cache.reset_cache()
+    except Exception:  # a JAX without it: the cache applies from the next process on
+        pass
+    return folder
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "compare", help="compare model families on a map (the extrapolation lab)",
+        description="Fit every model family under every protocol (in_map, drop_lowest, drop_two_lowest, "
+                    "drop_highest, loso, physics) and write metrics.csv, sanity.csv, report.md and figures "
+                    "into a new folder DIR.")
+    add_input_arguments(p)
+    p.add_argument("--families", default="all", metavar="all|a,b",
+                   help="families to compare (default: every registered family of the map's kind)")
+    p.add_argument("--protocols", default="all", metavar="all|a,b",
+                   help="protocols to run (default: all)")
+    p.add_argument("--direction", choices=("auto", "I", "II"), default="auto",
+                   help="fit direction (default auto: Model II where a family has it, else Model I)")
+    p.add_argument("--out", required=True, metavar="DIR", help="new folder to write the results into")
+    p.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
+    p.add_argument("--json", action="store_true", help="print the metrics and sanity tables as one JSON object")
+    p.add_argument("--no-figures", action="store_true", help="write the tables and report without figures")
+    p.add_argument("--no-batch", action="store_true", help="fit one split after the other (no vmapped batches)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes to compare families and draw figures in (default: the CPU cores, at "
+                        "most 4; 1 = this process only)")
+    p.set_defaults(handler=run)
+
+
+def _check_out(out: Path, force: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise JturboError(f"{out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise JturboError(f"{out} exists and is not empty (pass --force to replace it)")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.exists():
+        parent.mkdir(parents=True)
+
+
+def _move_into_place(tmp: Path, out: Path) -> None:
+    """Rename the finished temporary folder to ``out`` (replacing an existing ``out``: --force)."""
+    if out.exists():
+        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old."))
+        os.replace(out, old / out.name)
+        try:
+            os.replace(tmp, out)
+        except OSError:
+            os.replace(old / out.name, out)  # put the old one back
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, out)
+
+
+def run(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    t0 = time.perf_counter()
+    out = Path(args.out)
+    _check_out(out, args.force)
+    cache = enable_compilation_cache()
+    from jturbo.io import read_map
+    from jturbo.lab.compare import compare
+    from jturbo.lab.report import write_report
+
+    from jturbo.lab.parallel import default_workers, make_executor
+    from jturbo.lab.protocols import resolve_protocols
+
+    path = input_path(args)
+    m = read_map(path, format=args.format, kind=args.kind)
+    warn_all(m)
+    resolve_protocols(args.protocols)  # a bad name fails before any work
+    workers = default_workers() if args.workers is None else args.workers
+    if workers < 1:
+        raise JturboError(f"--workers must be >= 1, got {workers}")
+    executor = make_executor(workers) if workers > 1 else None
+    tmp = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.tmp."))
+    try:
+        c = compare(m, families=args.families, protocols=args.protocols, direction=args.direction,
+                    batch=not args.no_batch, progress=True, executor=executor)
+        from tqdm import tqdm
+
+        n_fig = 0 if args.no_figures else len(c.families) + 3
+        with tqdm(total=n_fig, desc="figures", file=sys.stderr, leave=False, disable=n_fig == 0) as bar:
+            write_report(c, tmp, figures=not args.no_figures, path=str(path),
+                         command="jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None,
+                         progress=lambda name: bar.update(1), executor=executor)
+        os.chmod(tmp, 0o755 & ~_umask())
+        _move_into_place(tmp, out)
+    finally:
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    for f in c.failures:
+        warn(f"FAILED: {f['family']} / {f['protocol']} / {f['what']}: {f['message']}")
+    if args.json:
+        d = c.to_json_dict()
+        d["out"] = str(out)
+        print(json.dumps(d))
+    else:
+        from jturbo.lab.compare import short_ranking
+        from jturbo.lab.report import markdown_table
+
+        print(f"ranking on {m.meta.name or path} ({m.n_lines} speed lines, {m.n_points} points; "
+              "score = mean RMS orthogonal distance [% of map extent] over the extrapolation protocols; "
+              "err = RMS pressure-ratio (or flow) error [%], eff = RMS efficiency error [points]):")
+        print(markdown_table(short_ranking(c), 2), end="")
+        print(f"wrote {out} ({time.perf_counter() - t0:.1f} s; compilation cache: {cache or 'off'})")
+    return 0
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -1,0 +1,220 @@
+"""``jturbo fit [PATH] --family NAME [--direction I|II] [--json] [--out DIR]``: fit one family to a map.
+
+Prints the parameters with their standard errors, the fit's notes and the in-map error metrics
+(:func:`jturbo.api.in_map_metrics`). ``--json`` prints exactly one JSON object (documented in the README
+under "jturbo fit --json"):
+
+    {"family", "direction", "converged", "params", "metrics": [{"output", "mean_pct", "std_pct",
+     "rms_pct", "max_pct", "n"}]}
+
+``params`` maps each stage (``flow``, ``eff``) to ``{name: value or list}``; ``params["std"]`` mirrors
+that with the standard errors. ``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
+scales and the map name), ``metrics.csv`` and ``fit.png`` (the map with the fitted and two extrapolated
+speed lines) into the new folder DIR, atomically (built in a temporary sibling folder, then renamed;
+DIR must not exist). Exit code 0; 1 if the fit did not converge (results are still printed/written);
+2 for bad input.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from jturbo.cli._common import add_input_arguments, load, warn, warn_all
+from jturbo.errors import JturboError
+
+EXIT_NOT_CONVERGED = 1
+METRIC_KEYS = ("output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "fit", help="fit a model family to a map and report parameters and in-map errors",
+        description="Fit one model family ('jturbo families' lists them) to a map; print the parameters "
+                    "with standard errors and the in-map errors (mean, std, RMS, max of the relative "
+                    "pressure-ratio error for Model II or flow error for Model I, in %; efficiency error "
+                    "in percentage points). Exit code 0, 1 if the fit did not converge, 2 for bad input.")
+    add_input_arguments(p)
+    p.add_argument("--family", default=None, metavar="NAME",
+                   help="model family (default: canova for compressor maps, canova_turbine for turbine maps)")
+    p.add_argument("--direction", default=None, choices=("I", "II"),
+                   help="II: pressure ratio from flow (default for compressors); I: flow from pressure ratio "
+                        "(default, and the only direction, for turbines)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="new folder to write params.json, metrics.csv and fit.png into")
+    p.add_argument("--max-steps", type=int, default=None, help="iteration cap of each least-squares stage")
+    p.set_defaults(handler=run)
+
+
+def _tolist(tree):
+    if isinstance(tree, dict):
+        return {k: _tolist(v) for k, v in tree.items()}
+    a = np.asarray(tree, float)
+    return [_finite(x) for x in a.ravel()] if a.ndim else _finite(float(a))
+
+
+def _finite(x: float):
+    return float(x) if np.isfinite(x) else None
+
+
+def result_object(result, metrics: list[dict]) -> dict:
+    """The ``--json`` object (see module docstring)."""
+    params = _tolist(result.params)
+    std = result.param_std if getattr(result, "param_std", None) is not None else {}
+    params["std"] = _tolist(std)
+    return {"family": result.family.name, "direction": result.direction, "converged": bool(result.converged),
+            "params": params, "metrics": [{k: mt[k] for k in METRIC_KEYS} for mt in metrics]}
+
+
+def _fmt(x) -> str:
+    return "-" if x is None else f"{x:.6g}"
+
+
+def format_report(result, metrics: list[dict], path) -> str:
+    out = [f"map        {path}" + (f" ({result.map_name})" if result.map_name else ""),
+           f"family     {result.family.name}",
+           f"direction  Model {result.direction}",
+           f"converged  {'yes' if result.converged else 'NO'}", ""]
+    params = _tolist(result.params)
+    std = _tolist(result.param_std) if getattr(result, "param_std", None) is not None else {}
+    rows = []
+    for stage, group in params.items():
+        for name, val in group.items():
+            vals = val if isinstance(val, list) else [val]
+            sds = std.get(stage, {}).get(name, [None] * len(vals))
+            sds = sds if isinstance(sds, list) else [sds]
+            for i, (v, s) in enumerate(zip(vals, sds)):
+                label = f"{stage}.{name}" + (f"[{i}]" if isinstance(val, list) else "")
+                rows.append((label, _fmt(v), _fmt(s)))
+    if not getattr(result, "has_efficiency", True):
+        rows = [r for r in rows if not r[0].startswith("eff.")]
+    w = [max(len(r[j]) for r in rows + [("parameter", "value", "std")]) for j in range(3)]
+    out.append("  ".join(h.ljust(x) for h, x in zip(("parameter", "value", "std"), w)).rstrip())
+    out += ["  ".join((r[0].ljust(w[0]), r[1].rjust(w[1]), r[2].rjust(w[2]))) for r in rows]
+    out.append("")
+    head = ("output", "n", "mean", "std", "rms", "max", "unit")
+    table = [head] + [(mt["output"], str(mt["n"]), f"{mt['mean_pct']:+.3f}", f"{mt['std_pct']:.3f}",
+                       f"{mt['rms_pct']:.3f}", f"{mt['max_pct']:.3f}",
+                       "points" if mt["output"] == "efficiency" else "%") for mt in metrics]
+    wd = [max(len(t[j]) for t in table) for j in range(len(head))]
+    out.append("in-map errors (relative % for pressure ratio / flow, percentage points for efficiency):")
+    out += ["  " + "  ".join(c.ljust(x) if j in (0, 6) else c.rjust(x) for j, (c, x) in enumerate(zip(t, wd)))
+            for t in table]
+    if result.notes:
+        out.append("")
+        out.append("notes:")
+        out += [f"  - {n}" for n in result.notes]
+    return "\n".join(out)
+
+
+def metrics_csv(metrics: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(METRIC_KEYS), lineterminator="\n")
+    w.writeheader()
+    for mt in metrics:
+        w.writerow({k: mt[k] for k in METRIC_KEYS})
+    return buf.getvalue()
+
+
+def fit_figure(result, m):
+    """The map with the fitted lines: compressor — pressure ratio vs flow per speed line, plus two
+    extrapolated lines below the lowest mapped speed; turbine — flow vs expansion ratio per speed line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from jturbo.plot import plot_compressor_map, plot_speed_lines, plot_turbine_map
+
+    unit = m.meta.speed_unit
+    if m.kind == "turbine":
+        ax, _ = plot_turbine_map(m)
+        fitted = []
+        vanes = m.line_vanes
+        for i, s in enumerate(m.line_speeds):
+            r = np.asarray(m.ratio)[m.line_points(i)]
+            ln = result.speed_line(float(s), float(vanes[i]), beta_min=float(r.min()), beta_max=float(r.max()))
+            fitted.append((float(s), ln["expansion_ratio"], ln["mass_flow"]))
+        plot_speed_lines(ax, fitted, unit=unit, label=False, style={"color": "0.1", "linewidth": 0.9})
+    else:
+        ax = plot_compressor_map(m, efficiency_contours=m.efficiency is not None)
+        fitted = []
+        for i, s in enumerate(m.line_speeds):
+            qmax = float(np.max(np.asarray(m.mass_flow)[m.line_points(i)]))
+            ln = result.speed_line(float(s), n=80, flow_max=1.1 * qmax)
+            fitted.append((float(s), ln["mass_flow"], ln["pressure_ratio"]))
+        plot_speed_lines(ax, fitted, unit=unit, label=False)
+        low = float(np.min(m.line_speeds))
+        qmax = float(np.max(m.mass_flow))
+        extra = []
+        for f in (0.5, 0.25):
+            ln = result.speed_line(f * low, n=80, flow_max=qmax)
+            extra.append((f * low, ln["mass_flow"], ln["pressure_ratio"]))
+        plot_speed_lines(ax, extra, unit=unit, extrapolated=True)
+        handles, labels = ax.get_legend_handles_labels()
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color=ax.lines[-3].get_color() if len(ax.lines) >= 3 else "C0",
+                              label=f"{result.family.name} fit"))
+        ax.legend(handles=handles, loc="upper left", fontsize=6.5, framealpha=0.9)
+    ax.set_title(f"{ax.get_title()}\n{result.family.name} fit (Model {result.direction})", fontsize=9)
+    return ax.figure
+
+
+def write_out_folder(out: Path, result, metrics: list[dict], m, obj: dict) -> Path:
+    """Write params.json, metrics.csv and fit.png into the new folder ``out`` atomically."""
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    if out.exists():
+        raise JturboError(f"{out} already exists: --out must name a new folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    try:
+        full = dict(obj, notes=list(result.notes), nominal_scales=list(result.nominal), map=result.map_name)
+        (tmp / "params.json").write_text(json.dumps(full, indent=2) + "\n")
+        (tmp / "metrics.csv").write_text(metrics_csv(metrics))
+        fig = fit_figure(result, m)
+        try:
+            fig.savefig(tmp / "fit.png", dpi=120)
+        finally:
+            plt.close(fig)
+        if out.exists():
+            raise JturboError(f"{out} appeared while the results were written: --out must name a new folder")
+        os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def run(args) -> int:
+    from jturbo.api import fit, in_map_metrics
+
+    if args.out is not None and Path(args.out).exists():
+        raise JturboError(f"{args.out} already exists: --out must name a new folder")
+    m, path = load(args)
+    if not args.json:
+        warn_all(m)
+    options = {} if args.max_steps is None else {"max_steps": args.max_steps}
+    result = fit(m, family=args.family, direction=args.direction, **options)
+    metrics = in_map_metrics(result, m)
+    obj = result_object(result, metrics)
+    if args.json:
+        print(json.dumps(obj))
+    else:
+        print(format_report(result, metrics, path))
+    if args.out is not None:
+        written = write_out_folder(Path(args.out), result, metrics, m, obj)
+        print(f"wrote {written}", file=sys.stderr if args.json else sys.stdout)
+    if not result.converged:
+        warn(f"the {result.family.name} fit did not converge (see its notes)")
+        return EXIT_NOT_CONVERGED
+    return 0

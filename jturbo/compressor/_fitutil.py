@@ -1,0 +1,69 @@
+"""Small fitting helpers shared by the ZSLM and ellipse families (padding, prior rows, degrees of freedom).
+
+- Padding: point arrays are padded to a bucket size (repeating the last point, masked by zero weights),
+  so that every map up to 256 points shares one compiled solver per residual.
+- Prior rows: a residual may end with ``flat(params) - centre``; their weights (dynamic data) hold a
+  parameter (``HOLD_WEIGHT``) or add a weak ridge (``WEAK_PRIOR_WEIGHT``) that keeps J^T J regular.
+- Degrees of freedom: the engine counts every nonzero-weight residual. Prior rows are not data, and an
+  orthogonal-distance residual has two rows per point but one eliminated foot point per point; so
+  :func:`with_data_dof` rescales s^2, the covariance and the standard errors to ``dof = n_data - p``,
+  with the number of data ``n_data`` the caller states (n for a one-row-per-point residual, n for
+  orthogonal distance: 2n rows minus n foot points) and ``p`` the free parameters not held by a prior.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+POINT_BUCKETS = (256, 1024, 4096, 16384, 65536)
+HOLD_WEIGHT = 1e3
+WEAK_PRIOR_WEIGHT = 1e-5
+
+
+def pad_points(a, size: int) -> np.ndarray:
+    """``a`` padded to ``size`` by repeating its last value (the padding is masked by zero weights)."""
+    a = np.asarray(a, float)
+    return np.concatenate([a, np.repeat(a[-1:], size - a.shape[0])])
+
+
+def bucket(n: int, buckets=POINT_BUCKETS) -> int:
+    """Smallest bucket size >= n."""
+    from jturbo.fitting import bucket_size
+
+    return bucket_size(int(n), buckets)
+
+
+def point_mask(n: int, size: int) -> np.ndarray:
+    return np.concatenate([np.ones(int(n)), np.zeros(int(size) - int(n))])
+
+
+def with_data_dof(res, n_data: int, n_held: int = 0):
+    """``res`` with s^2, covariance and standard errors for ``dof = n_data - (n_params - n_held)``."""
+    dof_true = int(n_data) - (int(res.n_params) - int(n_held))
+    dof_engine = int(res.dof)
+    if dof_true <= 0 or dof_engine <= 0:
+        nan_std = _scale_tree(res.param_std, np.nan)
+        return dataclasses.replace(res, covariance=None, param_std=nan_std, sigma2=float("nan"), dof=dof_true)
+    f = dof_engine / dof_true
+    cov = None if res.covariance is None else np.asarray(res.covariance) * f
+    return dataclasses.replace(res, covariance=cov, param_std=_scale_tree(res.param_std, np.sqrt(f)),
+                               sigma2=float(res.sigma2) * f, dof=dof_true)
+
+
+def _scale_tree(tree, factor):
+    import jax
+
+    return jax.tree_util.tree_map(lambda a: np.asarray(a, float) * factor, tree)
+
+
+def prior_rows(params: dict, weights: dict):
+    """(centre, weight) flat arrays in ``ravel_pytree`` order of ``params`` and of the matching weights."""
+    import jax
+    import jax.numpy as jnp
+    from jax.flatten_util import ravel_pytree
+
+    centre, _ = ravel_pytree(jax.tree_util.tree_map(jnp.asarray, params))
+    w, _ = ravel_pytree(jax.tree_util.tree_map(lambda a: jnp.asarray(a, float), weights))
+    return np.asarray(centre), np.asarray(w)

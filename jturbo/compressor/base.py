@@ -1,0 +1,308 @@
+"""The contract every compressor map family honours, and the fitted model it produces.
+
+A family is a small immutable recipe (a frozen, hashable dataclass whose fields are options such as
+``alpha="speed"``). It knows its name, which directions it supports (Model I: flow from pressure ratio,
+Model II: pressure ratio from flow; spec 01 §1.6) and whether it predicts efficiency, and provides:
+
+- ``init_params(m, scales)``: deterministic, data-driven, physically sensible initial parameters;
+- pure predict functions of ``(params, scales, speed, x)`` on scalars (vmapped by :class:`CompressorFit`):
+  ``pressure_ratio`` (Model II), ``mass_flow`` (Model I) and ``efficiency``;
+- ``fit(m, direction)``: by default the joint fit of :func:`fit_joint` (flow parameters by weighted least
+  squares of the relative error in the predicted variable, then efficiency parameters by least squares
+  of the error in efficiency points); staged or ODR families override it. A family never contains an
+  optimiser loop: it calls :mod:`jturbo.fitting`.
+
+Parameters are a dict ``{"flow": pytree, "eff": pytree}`` so that the two fits are separate problems.
+Constraints are parameter transforms (``transforms()``), not clipping.
+"""
+
+from __future__ import annotations
+
+import abc
+import functools
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jturbo.compressor.scales import Scales, scales_for
+from jturbo.errors import JturboError
+from jturbo.maps import CompressorMap
+
+DIRECTIONS = ("I", "II")
+
+
+class FamilyError(JturboError, ValueError):
+    """A family was asked for something it cannot do (e.g. a direction it has no inverse for)."""
+
+
+@dataclass(frozen=True)
+class AbstractCompressorFamily(abc.ABC):
+    """Base of all compressor families (see module docstring)."""
+
+    name: ClassVar[str]
+    directions: ClassVar[tuple[str, ...]] = ("II",)
+    predicts_efficiency: ClassVar[bool] = True
+    description: ClassVar[str] = ""
+
+    # ---- what every family defines -------------------------------------------------------------
+    @abc.abstractmethod
+    def init_params(self, m: CompressorMap, scales: Scales) -> dict:
+        """Initial ``{"flow": ..., "eff": ...}`` parameters from the map (deterministic)."""
+
+    def pressure_ratio(self, params: dict, scales: Scales, speed, mass_flow):
+        """Model II: pressure ratio at (corrected speed, corrected flow), scalars."""
+        raise FamilyError(f"family '{self.name}' has no Model II (pressure ratio from flow)")
+
+    def mass_flow(self, params: dict, scales: Scales, speed, pressure_ratio):
+        """Model I: corrected flow at (corrected speed, pressure ratio), scalars."""
+        raise FamilyError(
+            f"family '{self.name}' has no Model I (flow from pressure ratio): "
+            "its speed lines cannot be inverted uniquely"
+        )
+
+    def efficiency(self, params: dict, scales: Scales, speed, mass_flow):
+        """Isentropic efficiency at (corrected speed, corrected flow), scalars."""
+        raise FamilyError(f"family '{self.name}' does not predict efficiency")
+
+    def transforms(self, params: dict):
+        """Pytree of :mod:`jturbo.fitting` transforms matching ``params`` (``None``: unconstrained)."""
+        return None
+
+    def flow_limits(self, params: dict, scales: Scales, speed):
+        """(lowest, highest) flow at which the speed line at ``speed`` is valid (pure, scalars).
+
+        Default: from zero flow to no limit (``inf``); families with a singularity or a choke line say
+        where it is, and predictions and extrapolated speed lines stay inside.
+        """
+        return jnp.zeros_like(speed), jnp.full_like(speed, jnp.inf)
+
+    # ---- fitting ------------------------------------------------------------------------------
+    def fit(self, m: CompressorMap, direction: str = "II", **options) -> "CompressorFit":
+        """Fit the family to a map (default: :func:`fit_joint`)."""
+        return fit_joint(self, m, direction, **options)
+
+    def check_direction(self, direction: str) -> str:
+        direction = normalise_direction(direction)
+        if direction not in self.directions:
+            supported = ", ".join(f"Model {d}" for d in self.directions)
+            raise FamilyError(f"family '{self.name}' supports {supported} only, not Model {direction}")
+        return direction
+
+
+def normalise_direction(direction) -> str:
+    d = str(direction).upper().replace("MODEL", "").strip()
+    if d in ("1", "I"):
+        return "I"
+    if d in ("2", "II"):
+        return "II"
+    raise FamilyError(f"unknown direction '{direction}' (expected 'I' or 'II')")
+
+
+# ---- the fitted model -----------------------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
+def _vmapped(family: AbstractCompressorFamily, method: str):
+    fn = getattr(family, method)
+    return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0)))
+
+
+@functools.lru_cache(maxsize=None)
+def _vmapped_limits(family: AbstractCompressorFamily):
+    return jax.jit(jax.vmap(family.flow_limits, in_axes=(None, None, 0)))
+
+
+#: prediction calls are padded to the next of these sizes (one compilation per family, method and bucket)
+PREDICT_BUCKETS = (64, 256, 1024, 4096, 16384, 65536)
+
+
+def _predict_bucket(n: int) -> int:
+    for b in PREDICT_BUCKETS:
+        if n <= b:
+            return b if n > 0 else 0
+    return n
+
+
+@dataclass
+class CompressorFit:
+    """A fitted compressor family: parameters, fit diagnostics and vectorised predictions.
+
+    Attributes:
+        family: the family recipe.
+        params: ``{"flow": ..., "eff": ...}`` (physical units).
+        scales: reference scales used (:mod:`jturbo.compressor.scales`).
+        direction: ``"I"`` or ``"II"`` — which variable the flow fit minimised the error of.
+        results: the :class:`jturbo.fitting.FitResult` of each fitted stage, by name.
+        nominal: names of scales that were nominal because the map lacks them.
+        notes: plain-text remarks for reports (e.g. where a singularity limits the valid range).
+        param_std: standard errors like ``params`` (physical units), when the family computes them (e.g.
+            families fitted in internal coordinates); ``None``: those of ``results`` are reported.
+        efficiency_fitted: whether the fit determined efficiency parameters (``None``: the family's
+            ``predicts_efficiency``); False for a map without efficiency data.
+    """
+
+    family: AbstractCompressorFamily
+    params: dict
+    scales: Scales
+    direction: str
+    results: dict = field(default_factory=dict)
+    nominal: tuple[str, ...] = ()
+    notes: list[str] = field(default_factory=list)
+    map_name: str | None = None
+    param_std: dict | None = None
+    efficiency_fitted: bool | None = None
+
+    @property
+    def has_efficiency(self) -> bool:
+        if self.efficiency_fitted is None:
+            return bool(self.family.predicts_efficiency)
+        return bool(self.efficiency_fitted and self.family.predicts_efficiency)
+
+    @property
+    def converged(self) -> bool:
+        return all(bool(np.all(r.converged)) for r in self.results.values())
+
+    def _call(self, method, speed, x):
+        # numpy for the broadcasting and padding: eager jnp ops would compile once per input shape
+        speed, x = np.broadcast_arrays(np.asarray(speed, float), np.asarray(x, float))
+        shape = speed.shape
+        s, q = speed.ravel(), x.ravel()
+        n = s.shape[0]
+        size = _predict_bucket(n)
+        if size > n:  # pad to a bucket size so that calls of similar size share one compilation
+            s = np.concatenate([s, np.full(size - n, s[-1])])
+            q = np.concatenate([q, np.full(size - n, q[-1])])
+        out = _vmapped(self.family, method)(self.params, self.scales, jnp.asarray(s), jnp.asarray(q))
+        return np.asarray(out)[:n].reshape(shape)
+
+    def predict_pressure_ratio(self, speed, mass_flow) -> np.ndarray:
+        return self._call("pressure_ratio", speed, mass_flow)
+
+    def predict_mass_flow(self, speed, pressure_ratio) -> np.ndarray:
+        return self._call("mass_flow", speed, pressure_ratio)
+
+    def predict_efficiency(self, speed, mass_flow) -> np.ndarray:
+        if not self.has_efficiency:
+            why = ("the family does not predict efficiency" if not self.family.predicts_efficiency
+                   else "the map it was fitted to has no efficiency data")
+            raise FamilyError(f"this '{self.family.name}' fit has no efficiency model: {why}")
+        return self._call("efficiency", speed, mass_flow)
+
+    def flow_limits(self, speed) -> tuple[np.ndarray, np.ndarray]:
+        speed = np.atleast_1d(np.asarray(speed, float))
+        n = speed.shape[0]
+        size = _predict_bucket(n)
+        s = jnp.asarray(np.concatenate([speed, np.full(size - n, speed[-1])]) if size > n else speed)
+        lo, hi = _vmapped_limits(self.family)(self.params, self.scales, s)
+        return np.asarray(lo)[:n], np.asarray(hi)[:n]
+
+    def speed_line(self, speed: float, n: int = 60, flow_max: float | None = None) -> dict:
+        """A predicted speed line from zero flow to the family's flow limit (or ``flow_max``).
+
+        Returns ``{"speed", "mass_flow", "pressure_ratio", "efficiency"}`` arrays (efficiency None when the
+        family does not predict it). Works for any speed, including below the map.
+        """
+        lo, hi = self.flow_limits(speed)
+        lo, hi = float(lo[0]), float(hi[0])
+        if flow_max is not None:
+            hi = min(hi, flow_max)
+        if not np.isfinite(hi):
+            raise FamilyError(f"family '{self.family.name}' gives no flow limit: pass flow_max")
+        q = np.linspace(lo, hi, n)
+        s = np.full_like(q, speed)
+        out = {"speed": s, "mass_flow": q, "pressure_ratio": self.predict_pressure_ratio(s, q)}
+        out["efficiency"] = self.predict_efficiency(s, q) if self.has_efficiency else None
+        return out
+
+    def summary(self) -> dict:
+        return {
+            "family": self.family.name,
+            "direction": self.direction,
+            "converged": self.converged,
+            "params": jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), self.params),
+            "param_std": (jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), self.param_std)
+                          if self.param_std is not None else {k: r.param_std for k, r in self.results.items()}),
+            "nominal_scales": list(self.nominal),
+            "notes": list(self.notes),
+        }
+
+
+# ---- the default joint fit --------------------------------------------------------------------------
+def map_arrays(m: CompressorMap) -> dict:
+    """The per-point arrays a residual needs, as a pytree of float arrays."""
+    eff = m.efficiency if m.efficiency is not None else np.zeros(m.n_points)
+    eff_w = (eff > 0).astype(float) if m.efficiency is not None else np.zeros(m.n_points)
+    return {
+        "speed": jnp.asarray(m.speed),
+        "mass_flow": jnp.asarray(m.mass_flow),
+        "pressure_ratio": jnp.asarray(m.pressure_ratio),
+        "efficiency": jnp.asarray(eff),
+        "eff_weight": jnp.asarray(eff_w),
+    }
+
+
+@functools.lru_cache(maxsize=None)
+def flow_residual(family: AbstractCompressorFamily, direction: str):
+    """Residual of the flow fit: relative error of the predicted variable (cached per family)."""
+    if direction == "II":
+
+        def residual(flow_params, data):
+            params = {"flow": flow_params, "eff": data["eff_params"]}
+            pred = jax.vmap(family.pressure_ratio, in_axes=(None, None, 0, 0))(
+                params, data["scales"], data["speed"], data["mass_flow"])
+            return pred / data["pressure_ratio"] - 1.0
+
+    else:
+
+        def residual(flow_params, data):
+            params = {"flow": flow_params, "eff": data["eff_params"]}
+            pred = jax.vmap(family.mass_flow, in_axes=(None, None, 0, 0))(
+                params, data["scales"], data["speed"], data["pressure_ratio"])
+            return pred / data["mass_flow"] - 1.0
+
+    return residual
+
+
+@functools.lru_cache(maxsize=None)
+def efficiency_residual(family: AbstractCompressorFamily):
+    """Residual of the efficiency fit: error in efficiency (fraction), zero-weight padding points."""
+
+    def residual(eff_params, data):
+        params = {"flow": data["flow_params"], "eff": eff_params}
+        pred = jax.vmap(family.efficiency, in_axes=(None, None, 0, 0))(
+            params, data["scales"], data["speed"], data["mass_flow"])
+        return (pred - data["efficiency"]) * data["eff_weight"]
+
+    return residual
+
+
+def fit_joint(family: AbstractCompressorFamily, m: CompressorMap, direction: str = "II", *,
+              weights=None, max_steps: int = 300, **lsq_options) -> CompressorFit:
+    """Joint fit: all flow parameters on all points, then all efficiency parameters on all points."""
+    from jturbo.fitting import least_squares
+
+    direction = family.check_direction(direction)
+    scales, nominal = scales_for(m)
+    p0 = family.init_params(m, scales)
+    tr = family.transforms(p0) or {"flow": None, "eff": None}
+    data = map_arrays(m)
+    data["scales"] = scales
+    data["eff_params"] = p0["eff"]
+    res_flow = least_squares(flow_residual(family, direction), p0["flow"], data, weights=weights,
+                             transform=tr["flow"], max_steps=max_steps, **lsq_options)
+    params = {"flow": res_flow.params, "eff": p0["eff"]}
+    results = {"flow": res_flow}
+    if family.predicts_efficiency and m.efficiency is not None:
+        data_e = dict(data)
+        data_e["flow_params"] = res_flow.params
+        del data_e["eff_params"]
+        res_eff = least_squares(efficiency_residual(family), p0["eff"], data_e, transform=tr["eff"],
+                                max_steps=max_steps, **lsq_options)
+        params["eff"] = res_eff.params
+        results["efficiency"] = res_eff
+    fit = CompressorFit(family, params, scales, direction, results, nominal, map_name=m.meta.name)
+    if nominal:
+        fit.notes.append("nominal scales used (map lacks them): " + ", ".join(nominal))
+    return fit
+

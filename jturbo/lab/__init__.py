@@ -1,0 +1,1 @@
+"""The extrapolation lab (ARCHITECTURE "jturbo.lab"): error metrics, physical sanity scores, protocols."""

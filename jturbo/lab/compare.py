@@ -1,0 +1,618 @@
+"""Compare model families on one map under the lab's protocols (spec 08): the lab's main job.
+
+::
+
+    from jturbo.lab import compare
+    c = compare(m, families="all", protocols="all")
+    c.metrics      # tidy DataFrame: family, protocol, output, mean_pct, std_pct, rms_pct, max_pct, n, status, ...
+    c.sanity       # family, check, value, passed, message
+    c.ranking()    # one row per family, best first
+    c.fit("canova", "drop_lowest")   # the fitted model of one protocol (fold)
+
+How a comparison runs. The map's :mod:`~jturbo.lab.protocols` plans say which points each fit sees.
+For every family, the fits of all point protocols (``in_map``, ``drop_*`` and every ``loso`` fold) are
+run together — as one vmapped batch (:mod:`jturbo.lab.batched`) when the family's fit allows it, else
+one ``family.fit(m.select(fit_mask))`` after the other; ``physics`` reuses the ``in_map`` fit (both fit
+all points). Every fit is given only its fitted points, as a map of its own. Predictions of each fit on
+every map point give the pointwise errors (:mod:`jturbo.lab.judge`); each protocol is judged on its
+judged points only (``loso``: every point once, by the fold that left its line out).
+
+Direction. ``direction="auto"`` fits each family in Model II when it has it (else Model I); a family
+with both directions is also judged on the other output through its inverse (e.g. Canova's closed-form
+Model I). ``"I"``/``"II"`` force one; families without it are "not applicable".
+
+Failures are data, never a crash: a family that cannot be built or fitted, a fit that raises, or a
+prediction that is NaN/inf on a judged point gives rows with ``status == "failed"`` and the reason in
+``message`` (also collected in :attr:`Comparison.failures`); a NaN/inf anywhere on the physics grid fails
+the sanity check ``grid_finite``. A protocol the map is too small for gives ``status ==
+"not_applicable"`` rows with the reason, as does an output the family has no model for.
+
+Sanity scores. The numeric checks of spec 08 §8.3 come from :mod:`jturbo.lab.sanity` when that module
+provides them (``sanity_scores``); the lab adds its own ``grid_finite`` (count of non-finite
+predictions of pressure ratio/flow/efficiency on the physics grid; passed when 0) where that module
+gives no rows (turbine maps) or raised. A failed ``non_finite``/``grid_finite`` check is a failure of
+the family (listed in :attr:`Comparison.failures`, ranked last), as is a sanity function that raised.
+
+Ranking (:meth:`Comparison.ranking`): families whose fits or predictions failed come last; the others
+are ordered by the mean, over the extrapolation protocols (``drop_lowest``, ``drop_two_lowest``,
+``drop_highest``, ``loso``) that apply, of the RMS orthogonal distance — the one error measure that is
+fair to Model I and Model II families alike (spec 08 §8.2); ties by the in-map RMS orthogonal distance.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from jturbo.errors import JturboError
+from jturbo.lab import judge
+from jturbo.lab.protocols import POINT_PROTOCOLS, Plan, Split, plans as make_plans, resolve_protocols
+from jturbo.maps import AbstractMap
+
+METRIC_KEYS = ("family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n")
+METRIC_COLUMNS = METRIC_KEYS + ("status", "message", "converged", "n_fits")
+SANITY_KEYS = ("family", "check", "value", "passed")
+SANITY_COLUMNS = SANITY_KEYS + ("message",)
+RESIDUAL_COLUMNS = ("family", "protocol", "fold", "point", "line", "speed", "flow", "ratio", "output", "error")
+EXTRAPOLATION_PROTOCOLS = ("drop_lowest", "drop_two_lowest", "drop_highest", "loso")
+STATUSES = ("ok", "failed", "not_applicable")
+DIRECTIONS = ("auto", "I", "II")
+
+
+class CompareError(JturboError, ValueError):
+    """Bad arguments to :func:`compare` (unknown family, direction, ...)."""
+
+
+# ---- families ---------------------------------------------------------------------------------------
+@dataclass
+class FamilyEntry:
+    """A family to compare: its name and the family object, or the error that prevented building it."""
+
+    name: str
+    family: object | None
+    error: str | None = None
+
+
+def registered_families(kind: str) -> list[str]:
+    """Names in the family registry of a map kind (empty when that kind has no registry yet)."""
+    from jturbo.api import registry_for
+
+    try:
+        return list(registry_for(kind).family_names())
+    except JturboError:
+        return []
+
+
+def resolve_families(kind: str, spec="all") -> list[FamilyEntry]:
+    """Families from ``"all"`` (the registry of ``kind``), ``"a,b"``, or a list of names/family objects.
+
+    A registered family that fails to build is kept, with its error (it is reported as failing).
+    """
+    from jturbo.api import registry_for
+
+    if spec is None or (isinstance(spec, str) and spec.strip().lower() == "all"):
+        names = registered_families(kind)
+        if not names:
+            raise CompareError(f"no model families are registered for {kind} maps")
+        items: list = names
+    elif isinstance(spec, str):
+        items = [s.strip() for s in spec.split(",") if s.strip()]
+    else:
+        items = list(spec)
+    if not items:
+        raise CompareError("no family named (expected 'all' or a comma-separated list of family names)")
+    out, seen = [], set()
+    for item in items:
+        if not isinstance(item, str):
+            name = str(getattr(item, "name", type(item).__name__))
+            entry = FamilyEntry(name, item)
+        else:
+            name = item
+            known = registered_families(kind)
+            if name not in known:
+                raise CompareError(f"unknown {kind} family '{name}' (registered: {', '.join(known) or 'none'})")
+            try:
+                entry = FamilyEntry(name, registry_for(kind).get_family(name))
+            except Exception as e:  # a broken family module must not stop the comparison
+                entry = FamilyEntry(name, None, f"could not build the family: {type(e).__name__}: {e}")
+        if name in seen:
+            continue
+        seen.add(name)
+        out.append(entry)
+    return out
+
+
+def _fit_direction(family, direction: str) -> tuple[str | None, str]:
+    """(direction to fit, reason when not applicable)."""
+    dirs = tuple(getattr(family, "directions", ("II",)))
+    if direction == "auto":
+        return ("II" if "II" in dirs else dirs[0]), ""
+    if direction not in dirs:
+        return None, f"the family supports Model {', '.join(dirs)} only, not Model {direction}"
+    return direction, ""
+
+
+# ---- results ----------------------------------------------------------------------------------------
+@dataclass
+class FoldFit:
+    """One fit of a protocol: the split, the fitted model (``None`` if it failed), the error, timings."""
+
+    split: Split
+    fit: object | None
+    error: str | None = None
+    seconds: float = float("nan")
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.fit is not None and self.error is None
+
+    @property
+    def converged(self) -> bool | None:
+        if self.fit is None:
+            return None
+        c = getattr(self.fit, "converged", None)
+        return None if c is None else bool(c)
+
+
+@dataclass
+class FamilyRun:
+    """All fits of one family on one map (by protocol), how they ran, and the family's notes."""
+
+    name: str
+    family: object | None
+    direction: str | None
+    folds: dict[str, list[FoldFit]] = field(default_factory=dict)
+    mode: str = "loop"
+    seconds: float = 0.0
+    error: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Comparison:
+    """The outcome of :func:`compare` (plain data; see the module docstring).
+
+    Attributes:
+        map: the map compared on.
+        metrics: tidy DataFrame, :data:`METRIC_COLUMNS` (one row per family x protocol x output).
+        sanity: DataFrame, :data:`SANITY_COLUMNS` (one row per family x check).
+        residuals: long DataFrame of every judged point's error, :data:`RESIDUAL_COLUMNS`.
+        runs: ``{family name: FamilyRun}`` with the fitted models of every protocol and fold.
+        plans: ``{protocol: Plan}``.
+        failures: list of ``{"family", "protocol", "what", "message"}``.
+        settings: the options the comparison ran with.
+        timings: seconds per family (fits, judging) and in total.
+        grids: ``{family: predictions on the physics grid}`` where the lab evaluated them itself.
+        curves: ``{family: the numbers the figures draw}`` (:mod:`jturbo.lab.curves`).
+    """
+
+    map: AbstractMap
+    metrics: pd.DataFrame
+    sanity: pd.DataFrame
+    residuals: pd.DataFrame
+    runs: dict[str, FamilyRun]
+    plans: dict[str, Plan]
+    failures: list[dict]
+    settings: dict
+    timings: dict
+    grids: dict = field(default_factory=dict)
+    curves: dict = field(default_factory=dict)
+
+    @property
+    def families(self) -> list[str]:
+        return list(self.runs)
+
+    @property
+    def protocols(self) -> list[str]:
+        return list(self.plans)
+
+    def fit(self, family: str, protocol: str = "in_map", fold: int = 0):
+        """The fitted model of ``family`` under ``protocol`` (fold ``fold`` for ``loso``)."""
+        run = self.runs[family]
+        key = "in_map" if protocol == "physics" and "physics" not in run.folds else protocol
+        folds = run.folds.get(key)
+        if not folds:
+            raise KeyError(f"no fit of '{family}' under protocol '{protocol}'")
+        return folds[fold].fit
+
+    def ranking(self) -> pd.DataFrame:
+        """One row per family, best first (see the module docstring for the rule)."""
+        return ranking_table(self)
+
+    def to_json_dict(self) -> dict:
+        """``{"metrics": [...], "sanity": [...], "protocols": [...], "failures": [...], "map": {...}}``;
+        non-finite numbers become ``None`` (JSON ``null``)."""
+
+        def clean(v):
+            if isinstance(v, (bool, np.bool_)):
+                return bool(v)
+            if isinstance(v, (np.integer,)):
+                return int(v)
+            if isinstance(v, (float, np.floating)):
+                return float(v) if np.isfinite(v) else None
+            if v is None or (isinstance(v, float) and np.isnan(v)):
+                return None
+            return v
+
+        def records(df, cols):
+            return [{c: clean(r[c]) for c in cols} for r in df.to_dict("records")]
+
+        return {
+            "metrics": records(self.metrics, METRIC_COLUMNS),
+            "sanity": records(self.sanity, SANITY_COLUMNS),
+            "protocols": [p.record() for p in self.plans.values()],
+            "failures": self.failures,
+            "map": {"name": self.map.meta.name, "source": self.map.meta.source, "kind": self.map.kind,
+                    "n_points": self.map.n_points, "n_speed_lines": self.map.n_lines},
+        }
+
+
+# ---- running the fits ---------------------------------------------------------------------------------
+def _message(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def _fit_one(family, sub: AbstractMap, direction: str):
+    return family.fit(sub, direction)
+
+
+def _check_fit(fit) -> str | None:
+    """A fit whose parameters are not finite is a failed fit."""
+    import jax
+
+    leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(getattr(fit, "params", {}))]
+    bad = [x for x in leaves if np.issubdtype(x.dtype, np.number) and not np.all(np.isfinite(x))]
+    return "the fitted parameters contain NaN/inf" if bad else None
+
+
+def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Split]], direction: str,
+                batch: bool) -> FamilyRun:
+    run = FamilyRun(entry.name, entry.family, None)
+    if entry.family is None:
+        run.error = entry.error
+        return run
+    fit_dir, why = _fit_direction(entry.family, direction)
+    run.direction = fit_dir
+    if fit_dir is None:
+        run.error = why
+        return run
+    t0 = time.perf_counter()
+    fits: list[FoldFit] | None = None
+    if batch and m.kind == "compressor" and len(splits) > 1:
+        from jturbo.lab import batched
+
+        mode = batched.batch_mode(entry.family)
+        if mode is not None:
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    models = batched.fit_masked(entry.family, [(m, s.fit) for _, s in splits], fit_dir)
+                dt = (time.perf_counter() - t0) / len(splits)
+                fits = [FoldFit(s, f, _check_fit(f), dt) for (_, s), f in zip(splits, models)]
+                run.mode = f"batched ({mode}, {len(splits)} fits in one vmapped solve)"
+                run.notes += sorted({str(w.message) for w in caught})
+            except Exception as e:  # fall back to one fit after the other
+                run.notes.append(f"batched fit failed ({_message(e)}); fitted one by one")
+                fits = None
+    if fits is None:
+        run.mode = "loop"
+        fits = []
+        for _, s in splits:
+            t1 = time.perf_counter()
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    f = _fit_one(entry.family, m.select(s.fit), fit_dir)
+                    fits.append(FoldFit(s, f, _check_fit(f), time.perf_counter() - t1))
+                except Exception as e:  # a failing family is reported, never fatal
+                    fits.append(FoldFit(s, None, _message(e), time.perf_counter() - t1))
+            for w in caught:
+                msg = str(w.message)
+                if msg not in run.notes:
+                    run.notes.append(msg)
+    for (protocol, _), ff in zip(splits, fits):
+        run.folds.setdefault(protocol, []).append(ff)
+    run.seconds = time.perf_counter() - t0
+    # the notes of the fit on the most points (the in-map fit when it runs): the other folds repeat them
+    main = max(fits, key=lambda ff: int(np.sum(ff.split.fit)))
+    for note in getattr(main.fit, "notes", None) or []:
+        if note not in run.notes:
+            run.notes.append(note)
+    return run
+
+
+# ---- judging -------------------------------------------------------------------------------------
+def _row(family, protocol, output, status, message="", stats=None, converged=None, n_fits=0) -> dict:
+    stats = stats or {"mean_pct": np.nan, "std_pct": np.nan, "rms_pct": np.nan, "max_pct": np.nan, "n": 0}
+    return {"family": family, "protocol": protocol, "output": output, **stats, "status": status,
+            "message": message, "converged": converged, "n_fits": n_fits}
+
+
+def _judge_protocol(run: FamilyRun, m: AbstractMap, protocol: str, plan: Plan, norm, cache: dict,
+                    rows: list, residual_rows: list, failures: list):
+    outputs = judge.supported_outputs(run.family, m.kind) if run.family is not None else {
+        o: "" for o in judge.OUTPUTS}
+    if m.kind == "turbine":
+        outputs.pop("pressure_ratio", None)
+    if not plan.applicable:
+        for o in outputs:
+            rows.append(_row(run.name, protocol, o, "not_applicable", plan.reason))
+        return
+    if run.error is not None:
+        status = "not_applicable" if run.direction is None and run.family is not None else "failed"
+        for o in outputs:
+            rows.append(_row(run.name, protocol, o, status, run.error))
+        if status == "failed":
+            failures.append({"family": run.name, "protocol": protocol, "what": "family", "message": run.error})
+        return
+    folds = run.folds[protocol]
+    bad = [ff for ff in folds if not ff.ok]
+    converged = all(bool(ff.converged) for ff in folds if ff.converged is not None)
+    if bad:
+        msg = "; ".join(f"{ff.split.label}: {ff.error}" for ff in bad[:3])
+        msg = f"fit failed ({len(bad)} of {len(folds)} fits): {msg}"
+        failures.append({"family": run.name, "protocol": protocol, "what": "fit", "message": msg})
+        for o in outputs:
+            rows.append(_row(run.name, protocol, o, "failed", msg, converged=False, n_fits=len(folds)))
+        return
+    per_output: dict[str, list] = {o: [] for o in outputs}
+    errors_of: dict[str, str] = {}
+    for k, ff in enumerate(folds):
+        key = id(ff.fit)
+        if key not in cache:
+            try:
+                cache[key] = judge.pointwise_errors(ff.fit, m, norm)
+            except Exception as e:
+                cache[key] = e
+        errs = cache[key]
+        if isinstance(errs, Exception):
+            errors_of.setdefault("*", f"{ff.split.label}: prediction raised {_message(errs)}")
+            continue
+        idx = ff.split.judge_index
+        for o in outputs:
+            if o not in errs:
+                continue
+            e, valid = errs[o]
+            sel = idx[valid[idx]]
+            per_output[o].append((k, sel, e[sel]))
+    speed, flow, ratio, line = (np.asarray(a) for a in (m.speed, m.flow, m.ratio, m.line))
+    for o, reason in outputs.items():
+        if reason:
+            rows.append(_row(run.name, protocol, o, "not_applicable", reason, converged=converged,
+                             n_fits=len(folds)))
+            continue
+        if "*" in errors_of:
+            msg = errors_of["*"]
+            rows.append(_row(run.name, protocol, o, "failed", msg, converged=converged, n_fits=len(folds)))
+            failures.append({"family": run.name, "protocol": protocol, "what": o, "message": msg})
+            continue
+        parts = per_output[o]
+        if not parts:
+            why = ("the map has no efficiency data" if o == "efficiency" and m.efficiency is None
+                   else "the fitted model does not predict it" if o == "efficiency" else "no judged points")
+            rows.append(_row(run.name, protocol, o, "not_applicable", why, converged=converged, n_fits=len(folds)))
+            continue
+        e = np.concatenate([p[2] for p in parts])
+        sel = np.concatenate([p[1] for p in parts])
+        for k, s_idx, vals in parts:
+            for i, v in zip(s_idx, vals):
+                residual_rows.append((run.name, protocol, folds[k].split.label, int(i), int(line[i]),
+                                      float(speed[i]), float(flow[i]), float(ratio[i]), o, float(v)))
+        nonfinite = ~np.isfinite(e)
+        if np.any(nonfinite):
+            where = ", ".join(f"line {int(line[i])} point {int(i)}" for i in sel[nonfinite][:3])
+            msg = (f"{int(nonfinite.sum())} of {e.size} predictions are NaN/inf (first at {where})")
+            failures.append({"family": run.name, "protocol": protocol, "what": o, "message": msg})
+            rows.append(_row(run.name, protocol, o, "failed", msg, judge.summarize(e[~nonfinite]) | {"n": int(e.size)},
+                             converged, len(folds)))
+            continue
+        rows.append(_row(run.name, protocol, o, "ok", "", judge.summarize(e), converged, len(folds)))
+
+
+#: sanity checks whose failure means non-finite output: reported as failures, like a failed fit
+LOUD_CHECKS = ("fit", "physics", "non_finite", "grid_finite", "sanity")
+
+
+def _sanity(run: FamilyRun, m: AbstractMap, plan: Plan | None, sanity_fn, grids: dict) -> list[dict]:
+    """Sanity rows of one family: ``sanity_fn``'s checks, or (when it gives none, e.g. for turbines, or is
+    ``None``) the lab's own ``grid_finite``. ``passed`` is None for a check that does not apply."""
+
+    def row(check, value, passed, message=""):
+        v = np.nan if value is None else float(value)
+        return {"family": run.name, "check": check, "value": v,
+                "passed": None if passed is None else bool(passed), "message": message}
+
+    if plan is None:
+        return []
+    if not plan.applicable:
+        return [row("physics", np.nan, False, f"not applicable: {plan.reason}")]
+    if run.error is not None:
+        return [row("fit", np.nan, False, run.error)]
+    ff = run.folds["physics"][0]
+    if not ff.ok:
+        return [row("fit", np.nan, False, ff.error)]
+    out = []
+    if sanity_fn is not None:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # non-finite values come back as a failed row
+                for r in sanity_fn(ff.fit, m, plan.grid):
+                    out.append(row(str(r["check"]), r.get("value"), r.get("passed"), str(r.get("message", ""))))
+        except Exception as e:
+            out.append(row("sanity", np.nan, False, f"the sanity scores raised {_message(e)}"))
+    if not out or any(r["check"] == "sanity" for r in out):
+        try:
+            values = (judge.compressor_grid(ff.fit, plan.grid) if m.kind == "compressor"
+                      else judge.turbine_grid(ff.fit, plan.grid))
+            grids[run.name] = values
+            bad, total = judge.grid_nonfinite(values)
+            out.append(row("grid_finite", float(bad), bad == 0,
+                           f"{bad} of {total} grid predictions are NaN/inf" if bad else
+                           f"all {total} grid predictions finite"))
+        except Exception as e:
+            out.append(row("grid_finite", np.nan, False, f"evaluating the grid raised {_message(e)}"))
+    return out
+
+
+def default_sanity() -> Callable | None:
+    """The sanity-score function of :mod:`jturbo.lab.sanity` (``sanity_scores(fit, map, grid)``), if any."""
+    try:
+        from jturbo.lab import sanity
+    except ImportError:
+        return None
+    return getattr(sanity, "sanity_scores", None)
+
+
+# ---- the main entry point -------------------------------------------------------------------------------
+def compare(m: AbstractMap, families="all", protocols="all", *, direction: str = "auto", batch: bool = True,
+            progress: bool = False, sanity: Callable | None | str = "default", curves: bool = True,
+            workers: int = 1, executor=None, **plan_options) -> Comparison:
+    """Fit every family under every protocol on map ``m`` and judge them (see the module docstring).
+
+    Args:
+        m: a :class:`~jturbo.maps.CompressorMap` or :class:`~jturbo.maps.TurbineMap` (or a path).
+        families: ``"all"`` (the registry of the map's kind), ``"a,b"``, or a list of names / family objects.
+        protocols: ``"all"``, ``"a,b"`` or a list (:data:`jturbo.lab.protocols.PROTOCOLS`).
+        direction: ``"auto"``, ``"I"`` or ``"II"`` (see the module docstring).
+        batch: run the fits of a batchable family as one vmapped solve (:mod:`jturbo.lab.batched`).
+        progress: show a ``tqdm`` progress bar on stderr.
+        sanity: ``sanity(fit, map, grid) -> [{"check", "value", "passed", "message"?}, ...]`` adding
+            sanity scores; ``"default"`` uses :func:`default_sanity`; ``None`` only the lab's own check.
+        curves: compute the numbers the figures draw (:mod:`jturbo.lab.curves`) right after each family.
+        workers: > 1 runs one family per task in that many spawned processes (:mod:`jturbo.lab.parallel`);
+            the result is the same.
+        executor: a process pool to use instead (e.g. shared with :func:`jturbo.lab.report.write_report`).
+        **plan_options: passed to :func:`jturbo.lab.protocols.plan` (``min_fit_lines``, grid options).
+    """
+    from tqdm import tqdm
+
+    from jturbo.api import load_map
+
+    if executor is not None or workers > 1:
+        from jturbo.lab import parallel
+
+        options = dict(direction=direction, batch=batch, sanity=sanity, curves=curves, **plan_options)
+        if executor is not None:
+            return parallel.compare_parallel(m, families, protocols, executor=executor, progress=progress, **options)
+        with parallel.make_executor(workers) as ex:
+            return parallel.compare_parallel(m, families, protocols, executor=ex, progress=progress, **options)
+    t_start = time.perf_counter()
+    m = load_map(m)
+    if direction not in DIRECTIONS:
+        raise CompareError(f"direction must be one of {', '.join(DIRECTIONS)}, got {direction!r}")
+    protocol_names = resolve_protocols(protocols)
+    entries = resolve_families(m.kind, families)
+    sanity_fn = default_sanity() if sanity == "default" else sanity
+    plan_map = make_plans(m, protocol_names, **plan_options)
+    splits: list[tuple[str, Split]] = []
+    for p in protocol_names:
+        pl = plan_map[p]
+        if pl.applicable and p in POINT_PROTOCOLS:
+            splits += [(p, s) for s in pl.splits]
+    if "physics" in plan_map and plan_map["physics"].applicable and "in_map" not in protocol_names:
+        splits += [("physics", s) for s in plan_map["physics"].splits]
+    norm = judge.Normalisation.of(m)
+    rows, residual_rows, sanity_rows, failures = [], [], [], []
+    runs: dict[str, FamilyRun] = {}
+    grids: dict = {}
+    curve_data: dict = {}
+    timings: dict = {"families": {}}
+    bar = tqdm(total=len(entries) * (1 + len(protocol_names)), disable=not progress, file=sys.stderr,
+               desc="compare", unit="step", leave=False)
+    try:
+        for entry in entries:
+            bar.set_postfix_str(f"{entry.name}: fitting {len(splits)} splits")
+            run = _run_family(entry, m, splits, direction, batch)
+            if "in_map" in run.folds and "physics" in plan_map:
+                run.folds["physics"] = run.folds["in_map"]
+            runs[entry.name] = run
+            bar.update(1)
+            t_judge = time.perf_counter()
+            cache: dict = {}
+            for p in protocol_names:
+                bar.set_postfix_str(f"{entry.name}: {p}")
+                if p == "physics":
+                    sanity_rows += _sanity(run, m, plan_map[p], sanity_fn, grids)
+                else:
+                    _judge_protocol(run, m, p, plan_map[p], norm, cache, rows, residual_rows, failures)
+                bar.update(1)
+            if curves:
+                from jturbo.lab.curves import family_curves
+
+                curve_data[entry.name] = family_curves(run, m)
+            timings["families"][entry.name] = {"fit_s": run.seconds, "judge_s": time.perf_counter() - t_judge,
+                                               "mode": run.mode}
+    finally:
+        bar.close()
+    for r in sanity_rows:
+        if r["passed"] is False and r["check"] in LOUD_CHECKS:
+            failures.append({"family": r["family"], "protocol": "physics", "what": r["check"],
+                             "message": r["message"]})
+    metrics = pd.DataFrame(rows, columns=list(METRIC_COLUMNS))
+    metrics["n"] = metrics["n"].astype(int)
+    sanity_df = pd.DataFrame(sanity_rows, columns=list(SANITY_COLUMNS))
+    residuals = pd.DataFrame(residual_rows, columns=list(RESIDUAL_COLUMNS))
+    timings["total_s"] = time.perf_counter() - t_start
+    settings = {"families": [e.name for e in entries], "protocols": list(protocol_names), "direction": direction,
+                "batch": batch, "normalisation": {"flow_span": norm.flow_span, "ratio_span": norm.ratio_span},
+                "plan_options": dict(plan_options),
+                "sanity": getattr(sanity_fn, "__module__", None) if sanity_fn is not None else None}
+    return Comparison(m, metrics, sanity_df, residuals, runs, plan_map, failures, settings, timings, grids,
+                      curve_data)
+
+
+# ---- ranking ------------------------------------------------------------------------------------------
+def primary_output(kind: str) -> str:
+    return "orthogonal_distance"
+
+
+def ranking_table(c: Comparison) -> pd.DataFrame:
+    """One row per family, best first: ``rank, family, status, score, in_map dist``, then per point
+    protocol ``<protocol> err`` (RMS of the pressure-ratio error [%] for Model II fits, of the flow error
+    for Model I fits and turbines) and ``<protocol> eff`` (RMS efficiency error [points]), and
+    ``sanity`` (checks passed / run)."""
+    mt, sn = c.metrics, c.sanity
+    rows = []
+    for fam in c.families:
+        mf = mt[(mt.family == fam) & (mt.status == "ok")]
+        failed = any(f["family"] == fam for f in c.failures)
+        run = c.runs[fam]
+        err_out = "mass_flow" if (c.map.kind == "turbine" or run.direction == "I") else "pressure_ratio"
+        od = mf[mf.output == primary_output(c.map.kind)]
+        extra = od[od.protocol.isin(EXTRAPOLATION_PROTOCOLS)]
+        score = float(extra.rms_pct.mean()) if len(extra) else np.nan
+        in_map = od[od.protocol == "in_map"].rms_pct
+        row = {"family": fam, "status": "FAILED" if failed else "ok", "score": score,
+               "in_map dist": float(in_map.iloc[0]) if len(in_map) else np.nan}
+        for p in c.protocols:
+            if p == "physics":
+                continue
+            for o, tag in ((err_out, "err"), ("efficiency", "eff")):
+                v = mf[(mf.protocol == p) & (mf.output == o)].rms_pct
+                row[f"{p} {tag}"] = float(v.iloc[0]) if len(v) else np.nan
+        s = sn[(sn.family == fam) & sn.passed.notna()]
+        row["sanity"] = f"{int((s.passed == True).sum())}/{len(s)}" if len(s) else "-"  # noqa: E712
+        key = (failed, not np.isfinite(score), score if np.isfinite(score) else 0.0,
+               row["in_map dist"] if np.isfinite(row["in_map dist"]) else np.inf)
+        rows.append((key, row))
+    rows.sort(key=lambda kr: kr[0])
+    df = pd.DataFrame([{"rank": i, **r} for i, (_, r) in enumerate(rows, 1)])
+    return df
+
+
+#: the columns ``jturbo compare`` prints (the report has all of them)
+SHORT_RANKING = ("rank", "family", "status", "score", "in_map err", "in_map eff", "drop_lowest err",
+                 "drop_lowest eff", "loso err", "sanity")
+
+
+def short_ranking(c: Comparison) -> pd.DataFrame:
+    rk = ranking_table(c)
+    return rk[[k for k in SHORT_RANKING if k in rk.columns]]

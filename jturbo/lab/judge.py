@@ -1,0 +1,350 @@
+"""Pointwise errors of a fitted model on a map's measured points (spec 08 §8.2), numpy only.
+
+Outputs (``OUTPUTS``), each an error per point:
+
+- ``pressure_ratio`` (compressor families with Model II): ``100 (Pi_pred(N, m) - Pi) / Pi`` [%] at the
+  measured corrected speed N and flow m.
+- ``mass_flow`` (compressor families with Model I, turbine families): ``100 (m_pred(N, Pi) - m) / m`` [%]
+  at the measured speed and pressure (expansion) ratio.
+- ``orthogonal_distance``: signed distance from the measured point to the predicted speed line at the
+  point's own speed, in normalised coordinates ``x = m / dm``, ``y = Pi / dPi`` where ``dm`` and ``dPi``
+  are the spans (max - min) of the measured flow and ratio of the *whole* map (so the measured map is a
+  unit square and the number is a percentage of the map's extent, the same for every family and
+  protocol of one map) [% of map extent]. The predicted line is sampled at ``N_CURVE`` points over its
+  valid range — Model II fits: flow from the family's lower flow limit to its upper limit, capped at
+  ``FLOW_CAP`` x the largest mapped flow; Model I fits (and turbines): ratio from ``RATIO_RANGE[0]`` to
+  ``RATIO_RANGE[1]`` x the largest mapped ratio — and the distance is the exact distance to that
+  polyline (non-finite samples are left out of the polyline; the non-finite values themselves are
+  caught by the sanity scores). Sign: + where the predicted line passes above (to the right of) the
+  point, like a positive pressure-ratio error.
+- ``efficiency``: ``100 (eta_pred(N, m) - eta)`` [percentage points], only at points with a measured
+  efficiency > 0 (gas-turbine maps pad with efficiency 0 at ratio <= 1).
+
+Every function returns, per output, ``(errors, valid)``: ``errors`` has one value per map point (NaN where
+not evaluated, non-finite where the model returned a non-finite prediction), ``valid`` marks the points
+that have a measurement of that output. :func:`summarize` gives the statistics of
+:func:`jturbo.lab.metrics.error_stats` (mean signed, population std, RMS, max |e|, n).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from jturbo.maps import AbstractMap, CompressorMap, TurbineMap
+
+OUTPUTS = ("pressure_ratio", "mass_flow", "orthogonal_distance", "efficiency")
+#: what each output's numbers are
+UNITS = {"pressure_ratio": "% (relative)", "mass_flow": "% (relative)",
+         "orthogonal_distance": "% of the map's normalised extent", "efficiency": "percentage points"}
+N_CURVE = 513
+FLOW_CAP = 1.5
+RATIO_RANGE = (1.0, 1.3)
+
+
+@dataclass(frozen=True)
+class Normalisation:
+    """Spans of the measured flow and ratio of a map: the unit square of the orthogonal distance."""
+
+    flow_span: float
+    ratio_span: float
+
+    @staticmethod
+    def of(m: AbstractMap) -> "Normalisation":
+        q, r = np.asarray(m.flow, float), np.asarray(m.ratio, float)
+        return Normalisation(float(np.ptp(q)) or float(np.max(np.abs(q))) or 1.0,
+                             float(np.ptp(r)) or float(np.max(np.abs(r))) or 1.0)
+
+
+def summarize(e) -> dict:
+    """``{"mean_pct", "std_pct", "rms_pct", "max_pct", "n"}`` of errors ``e`` (same definitions as
+    :func:`jturbo.lab.metrics.error_stats`: signed mean, population std (ddof 0), RMS, max |e|)."""
+    e = np.asarray(e, float).ravel()
+    if e.size == 0:
+        return {"mean_pct": np.nan, "std_pct": np.nan, "rms_pct": np.nan, "max_pct": np.nan, "n": 0}
+    return {"mean_pct": float(np.mean(e)), "std_pct": float(np.std(e)), "rms_pct": float(np.sqrt(np.mean(e**2))),
+            "max_pct": float(np.max(np.abs(e))), "n": int(e.size)}
+
+
+def polyline_distance(px, py, cx, cy) -> np.ndarray:
+    """Distance from points (px, py) (shape (n,)) to polylines (cx, cy) (shape (n, K), one per point).
+
+    Segments with a non-finite end are skipped; a point whose polyline has no finite segment gets NaN.
+    """
+    px, py = np.asarray(px, float)[:, None], np.asarray(py, float)[:, None]
+    ax, ay, bx, by = cx[:, :-1], cy[:, :-1], cx[:, 1:], cy[:, 1:]
+    dx, dy = bx - ax, by - ay
+    ok = np.isfinite(ax) & np.isfinite(ay) & np.isfinite(bx) & np.isfinite(by)
+    L2 = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(L2 > 0, ((px - ax) * dx + (py - ay) * dy) / np.where(L2 > 0, L2, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = np.hypot(px - (ax + t * dx), py - (ay + t * dy))
+    d = np.where(ok, d, np.inf)
+    out = d.min(axis=1)
+    return np.where(np.isfinite(out), out, np.nan)
+
+
+#: prediction calls are padded to these sizes, so that every map, protocol and figure reuses a few
+#: compiled shapes per family (a jitted function recompiles for every new input shape)
+PAD_SIZES = (256, 4096, 32768)
+
+
+def _pad_size(n: int) -> int:
+    for size in PAD_SIZES:
+        if n <= size:
+            return size
+    return int(np.ceil(n / PAD_SIZES[-1]) * PAD_SIZES[-1])
+
+
+@functools.lru_cache(maxsize=None)
+def _jit_flow_limits(family):
+    import jax
+
+    return jax.jit(jax.vmap(family.flow_limits, in_axes=(None, None, 0)))
+
+
+def _flow_limits(fit, speed):
+    """A compressor fit's flow limits, jitted (``CompressorFit.flow_limits`` runs op by op)."""
+    family, params, scales = (getattr(fit, k, None) for k in ("family", "params", "scales"))
+    if family is None or params is None or scales is None or not callable(getattr(family, "flow_limits", None)):
+        return fit.flow_limits(speed)
+    try:
+        hash(family)
+    except TypeError:
+        return fit.flow_limits(speed)
+    lo, hi = _jit_flow_limits(family)(params, scales, speed)
+    return np.asarray(lo), np.asarray(hi)
+
+
+def predict(fit, method: str, *arrays) -> np.ndarray:
+    """``getattr(fit, method)(*arrays)`` on 1-D arrays padded to :data:`PAD_SIZES` (copies of the first
+    value), result sliced back; works for any fitted model with vectorised predict methods."""
+    arrays = [np.atleast_1d(np.asarray(a, float)).ravel() for a in arrays]
+    n = max(a.size for a in arrays)
+    arrays = [np.broadcast_to(a, (n,)) if a.size == 1 else a for a in arrays]
+    size = _pad_size(n)
+    padded = [np.concatenate([a, np.full(size - n, a[0])]) for a in arrays]
+    out = _flow_limits(fit, padded[0]) if method == "flow_limits" else getattr(fit, method)(*padded)
+    if isinstance(out, tuple):
+        return tuple(np.asarray(o, float)[:n] for o in out)
+    return np.asarray(out, float)[:n]
+
+
+def _family(fit):
+    return getattr(fit, "family", None)
+
+
+def _directions(fit) -> tuple[str, ...]:
+    return tuple(getattr(_family(fit), "directions", ("II",)))
+
+
+def _has_efficiency(fit) -> bool:
+    return bool(getattr(fit, "has_efficiency", False))
+
+
+def _compressor_curves(fit, m: CompressorMap, norm: Normalisation):
+    """(signed distance per point, as fraction of the normalised extent)."""
+    speed, q, pr = (np.asarray(a, float) for a in (m.speed, m.mass_flow, m.pressure_ratio))
+    n = speed.size
+    t = np.linspace(0.0, 1.0, N_CURVE)
+    if getattr(fit, "direction", "II") == "II":
+        lo, hi = predict(fit, "flow_limits", speed)
+        cap = FLOW_CAP * float(np.max(q))
+        lo = np.where(np.isfinite(lo), np.maximum(lo, 0.0), 0.0)
+        hi = np.where(np.isfinite(hi), np.minimum(hi, cap), cap)
+        hi = np.where(hi > lo, hi, cap)
+        cq = lo[:, None] + (hi - lo)[:, None] * t[None, :]
+        cs = np.broadcast_to(speed[:, None], cq.shape)
+        cr = np.asarray(predict(fit, "predict_pressure_ratio", cs.ravel(), cq.ravel()), float).reshape(n, N_CURVE)
+        own = np.asarray(predict(fit, "predict_pressure_ratio", speed, q), float)
+        sign = np.sign(own - pr)
+    else:
+        r_lo, r_hi = RATIO_RANGE[0], RATIO_RANGE[1] * float(np.max(pr))
+        cr = np.broadcast_to(r_lo + (r_hi - r_lo) * t[None, :], (n, N_CURVE))
+        cs = np.broadcast_to(speed[:, None], cr.shape)
+        cq = np.asarray(predict(fit, "predict_mass_flow", cs.ravel(), cr.ravel()), float).reshape(n, N_CURVE)
+        own = np.asarray(predict(fit, "predict_mass_flow", speed, pr), float)
+        sign = np.sign(own - q)
+    d = polyline_distance(q / norm.flow_span, pr / norm.ratio_span, cq / norm.flow_span, cr / norm.ratio_span)
+    d = np.where(np.isfinite(own), d, np.nan)
+    return sign * d
+
+
+def compressor_errors(fit, m: CompressorMap, norm: Normalisation | None = None) -> dict:
+    """``{output: (errors, valid)}`` for a fitted compressor model on every point of ``m``."""
+    from jturbo.lab.metrics import errors_pct
+
+    norm = norm or Normalisation.of(m)
+    speed, q, pr = (np.asarray(a, float) for a in (m.speed, m.mass_flow, m.pressure_ratio))
+    n = speed.size
+    every = np.ones(n, bool)
+    out = {}
+    dirs = _directions(fit)
+    with np.errstate(invalid="ignore", over="ignore"):
+        if "II" in dirs:
+            p = np.asarray(predict(fit, "predict_pressure_ratio", speed, q), float)
+            out["pressure_ratio"] = (_errors(errors_pct, p, pr, "relative"), every)
+        if "I" in dirs:
+            p = np.asarray(predict(fit, "predict_mass_flow", speed, pr), float)
+            out["mass_flow"] = (_errors(errors_pct, p, q, "relative"), every)
+        out["orthogonal_distance"] = (100.0 * _compressor_curves(fit, m, norm), every)
+        if _has_efficiency(fit) and m.efficiency is not None:
+            eff = np.asarray(m.efficiency, float)
+            ok = eff > 0
+            p = np.asarray(predict(fit, "predict_efficiency", speed, q), float)
+            e = np.full(n, np.nan)
+            e[ok] = _errors(errors_pct, p[ok], eff[ok], "absolute")
+            out["efficiency"] = (e, ok)
+    return out
+
+
+def _errors(errors_pct, pred, meas, kind):
+    """errors_pct where the prediction is finite, the non-finite prediction kept (so it is seen)."""
+    bad = ~np.isfinite(pred)
+    e = np.full(pred.shape, np.nan)
+    if np.any(~bad):
+        e[~bad] = errors_pct(pred[~bad], meas[~bad], kind)
+    e[bad] = pred[bad]  # NaN / +-inf stay visible as such
+    return e
+
+
+def _turbine_predict_flow(fit, speed, ratio, vane):
+    if vane is None:
+        return predict(fit, "predict_mass_flow", speed, ratio)
+    return predict(fit, "predict_mass_flow", speed, ratio, vane)
+
+
+def _turbine_predict_eff(fit, speed, ratio, vane):
+    if vane is None:
+        return predict(fit, "predict_efficiency", speed, ratio)
+    return predict(fit, "predict_efficiency", speed, ratio, vane)
+
+
+def turbine_errors(fit, m: TurbineMap, norm: Normalisation | None = None) -> dict:
+    """``{output: (errors, valid)}`` for a fitted turbine model: flow (relative, at the measured
+    expansion ratio), orthogonal distance in normalised (expansion ratio, flow), efficiency (points)."""
+    from jturbo.lab.metrics import errors_pct
+
+    norm = norm or Normalisation.of(m)
+    speed, q, er = (np.asarray(a, float) for a in (m.speed, m.mass_flow, m.expansion_ratio))
+    vane = None if m.vane_position is None else np.asarray(m.vane_position, float)
+    n = speed.size
+    every = np.ones(n, bool)
+    out = {}
+    with np.errstate(invalid="ignore", over="ignore"):
+        own = _turbine_predict_flow(fit, speed, er, vane)
+        out["mass_flow"] = (_errors(errors_pct, own, q, "relative"), every)
+        t = np.linspace(0.0, 1.0, N_CURVE)
+        r_lo, r_hi = RATIO_RANGE[0] + 1e-3, RATIO_RANGE[1] * float(np.max(er))
+        cr = np.broadcast_to(r_lo + (r_hi - r_lo) * t[None, :], (n, N_CURVE))
+        cs = np.broadcast_to(speed[:, None], cr.shape)
+        cv = None if vane is None else np.broadcast_to(vane[:, None], cr.shape).ravel()
+        cq = _turbine_predict_flow(fit, cs.ravel(), cr.ravel(), cv).reshape(n, N_CURVE)
+        d = polyline_distance(er / norm.ratio_span, q / norm.flow_span, cr / norm.ratio_span, cq / norm.flow_span)
+        d = np.where(np.isfinite(own), np.sign(own - q) * d, np.nan)
+        out["orthogonal_distance"] = (100.0 * d, every)
+        if _has_efficiency(fit) and m.efficiency is not None:
+            eff = np.asarray(m.efficiency, float)
+            ok = eff > 0
+            p = _turbine_predict_eff(fit, speed, er, vane)
+            e = np.full(n, np.nan)
+            e[ok] = _errors(errors_pct, p[ok], eff[ok], "absolute")
+            out["efficiency"] = (e, ok)
+    return out
+
+
+def pointwise_errors(fit, m: AbstractMap, norm: Normalisation | None = None) -> dict:
+    """Dispatch on the map kind (:func:`compressor_errors` / :func:`turbine_errors`)."""
+    if isinstance(m, CompressorMap):
+        return compressor_errors(fit, m, norm)
+    if isinstance(m, TurbineMap):
+        return turbine_errors(fit, m, norm)
+    raise TypeError(f"pointwise_errors: expected a CompressorMap or TurbineMap, got {type(m).__name__}")
+
+
+def supported_outputs(family, kind: str) -> dict[str, str]:
+    """``{output: ""}`` for the outputs a family can be judged on, ``{output: reason}`` for the others."""
+    out = {}
+    if kind == "compressor":
+        dirs = tuple(getattr(family, "directions", ("II",)))
+        out["pressure_ratio"] = "" if "II" in dirs else "the family has no Model II (pressure ratio from flow)"
+        out["mass_flow"] = "" if "I" in dirs else "the family has no Model I (flow from pressure ratio)"
+    else:
+        out["pressure_ratio"] = "turbine maps are judged on flow at the measured expansion ratio"
+        out["mass_flow"] = ""
+    out["orthogonal_distance"] = ""
+    out["efficiency"] = ("" if getattr(family, "predicts_efficiency", False)
+                         else "the family does not predict efficiency")
+    return out
+
+
+# ---- the physics grid ------------------------------------------------------------------------------
+def compressor_grid(fit, grid) -> dict:
+    """A fitted compressor model on a :class:`~jturbo.lab.protocols.PhysicsGrid`.
+
+    Each grid speed line runs over flows ``f * flow_end(N)`` for the grid's ``flow_fractions`` f in [0, 1]
+    (flow 0 included), with ``flow_end`` the family's upper flow limit capped at ``grid.flow_cap``.
+    Returns ``{"speed": (S,), "flow": (S, F), "pressure_ratio": (S, F), "efficiency": (S, F) or None,
+    "flow_end": (S,)}``; Model I-only fits get ``"pressure_ratio"`` None and ``"flow"`` from the model at
+    ratios from 1 to the largest grid ratio (key ``"ratio"``).
+    """
+    speeds = np.asarray(grid.speeds, float)
+    f = np.asarray(grid.flow_fractions, float)
+    S, F = speeds.size, f.size
+    out = {"speed": speeds}
+    if "II" in _directions(fit) and getattr(fit, "direction", "II") == "II":
+        _, hi = predict(fit, "flow_limits", speeds)
+        hi = np.asarray(hi, float)
+        end = np.where(np.isfinite(hi), np.minimum(hi, grid.flow_cap), grid.flow_cap)
+        end = np.where(end > 0, end, grid.flow_cap)
+        q = end[:, None] * f[None, :]
+        s = np.broadcast_to(speeds[:, None], q.shape)
+        out.update(flow_end=end, flow=q,
+                   pressure_ratio=np.asarray(predict(fit, "predict_pressure_ratio", s.ravel(), q.ravel()), float).reshape(S, F))
+    else:
+        r = 1.0 + (RATIO_RANGE[1] - 1.0) * f
+        s = np.broadcast_to(speeds[:, None], (S, F))
+        rr = np.broadcast_to(r[None, :], (S, F))
+        q = np.asarray(predict(fit, "predict_mass_flow", s.ravel(), rr.ravel()), float).reshape(S, F)
+        out.update(flow_end=np.nanmax(np.where(np.isfinite(q), q, np.nan), axis=1), flow=q, ratio=rr,
+                   pressure_ratio=None)
+    out["efficiency"] = None
+    if _has_efficiency(fit):
+        qq = np.where(np.isfinite(out["flow"]), out["flow"], 0.0)
+        s = np.broadcast_to(speeds[:, None], qq.shape)
+        out["efficiency"] = np.asarray(predict(fit, "predict_efficiency", s.ravel(), qq.ravel()), float).reshape(qq.shape)
+    return out
+
+
+def turbine_grid(fit, grid) -> dict:
+    """A fitted turbine model on the physics grid: every grid speed (per vane position) x every grid
+    expansion ratio. Returns ``{"speed": (S,), "vane": (S,), "ratio": (F,), "flow": (S, F),
+    "efficiency": (S, F) or None}``."""
+    speeds = np.asarray(grid.speeds, float)
+    ratios = np.asarray(grid.ratios, float)
+    S, F = speeds.size, ratios.size
+    s = np.broadcast_to(speeds[:, None], (S, F)).ravel()
+    r = np.broadcast_to(ratios[None, :], (S, F)).ravel()
+    v = np.broadcast_to(np.asarray(grid.vanes, float)[:, None], (S, F)).ravel() if grid.vgt else None
+    out = {"speed": speeds, "vane": np.asarray(grid.vanes, float), "ratio": ratios,
+           "flow": _turbine_predict_flow(fit, s, r, v).reshape(S, F), "efficiency": None, "pressure_ratio": None}
+    if _has_efficiency(fit):
+        out["efficiency"] = _turbine_predict_eff(fit, s, r, v).reshape(S, F)
+    return out
+
+
+def grid_nonfinite(values: dict) -> tuple[int, int]:
+    """(non-finite count, total count) over the array outputs of :func:`compressor_grid` /
+    :func:`turbine_grid`."""
+    bad = total = 0
+    for k in ("flow", "pressure_ratio", "efficiency"):
+        a = values.get(k)
+        if a is None:
+            continue
+        a = np.asarray(a, float)
+        bad += int(np.sum(~np.isfinite(a)))
+        total += int(a.size)
+    return bad, total

@@ -1,0 +1,172 @@
+"""``jturbo compare``: acceptance on the GT35V map with the real family registry, output folder rules,
+``--json`` keys.
+
+The acceptance run (every registered compressor family x every protocol) is the slowest test of the
+lab; it runs once per module and every test reads its results.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import CANONICAL, REPO
+
+from jturbo.cli import _COMMANDS, main
+from jturbo.compressor import family_names
+from jturbo.lab.protocols import POINT_PROTOCOLS, PROTOCOLS
+
+METRIC_KEYS = ["family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n", "status",
+               "message", "converged", "n_fits"]
+SANITY_KEYS = ["family", "check", "value", "passed", "message"]
+GT35V = CANONICAL / "gt35v_compressor.csv"
+CACHE = REPO / ".pytest_cache" / "jturbo-jax"
+
+
+def run_cli(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("JTURBO_JAX_CACHE", str(CACHE))
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "gt35v"
+    code, stdout, stderr = run_cli(["compare", str(GT35V), "--out", str(out), "--json"])
+    assert code == 0, stderr[-2000:]
+    return out, json.loads(stdout), stderr
+
+
+def test_compare_is_a_command():
+    assert "compare" in _COMMANDS
+
+
+def test_every_registered_family_under_every_protocol(full):
+    out, d, _ = full
+    fams = family_names()
+    assert fams, "the compressor registry is empty"
+    got = {(r["family"], r["protocol"]) for r in d["metrics"]}
+    for f in fams:
+        for p in POINT_PROTOCOLS:
+            assert (f, p) in got, (f, p)
+        assert any(r["family"] == f for r in d["sanity"]), f  # the physics protocol
+    assert [p["protocol"] for p in d["protocols"]] == list(PROTOCOLS)
+    assert all(p["applicable"] for p in d["protocols"])  # GT35V has 7 speed lines
+    # every metrics row has a status; failures, if any, carry their reason
+    for r in d["metrics"]:
+        assert r["status"] in ("ok", "failed", "not_applicable")
+        if r["status"] != "ok":
+            assert r["message"]
+        else:
+            assert r["n"] > 0 and r["rms_pct"] >= abs(r["mean_pct"]) - 1e-12
+            assert np.isclose(r["rms_pct"] ** 2, r["mean_pct"] ** 2 + r["std_pct"] ** 2, rtol=1e-9)
+    loso = [r for r in d["metrics"] if r["protocol"] == "loso" and r["status"] == "ok"
+            and r["output"] == "pressure_ratio"]
+    assert loso and all(r["n"] == 51 and r["n_fits"] == 7 for r in loso)
+    dl = [r for r in d["metrics"] if r["protocol"] == "drop_lowest" and r["status"] == "ok"
+          and r["output"] == "pressure_ratio"]
+    assert dl and all(r["n"] == 7 for r in dl)  # the 50.4 krpm line
+    assert d["map"]["n_points"] == 51 and d["out"] == str(out)
+
+
+def test_json_keys_are_stable(full):
+    _, d, _ = full
+    assert list(d["metrics"][0]) == METRIC_KEYS
+    assert list(d["sanity"][0]) == SANITY_KEYS
+    assert {"metrics", "sanity", "protocols", "failures", "map", "out"} == set(d)
+
+
+def test_the_folder_has_tables_report_and_figures(full):
+    out, d, stderr = full
+    names = {p.name for p in out.iterdir()}
+    assert {"metrics.csv", "sanity.csv", "report.md", "residuals.csv", "comparison.json",
+            "map_all_families.png", "residuals.png", "drop_lowest_errors.png"} <= names
+    for f in family_names():
+        assert f"map_{f}.png" in names
+    for png in out.glob("*.png"):
+        assert png.stat().st_size > 30_000, png
+    report = (out / "report.md").read_text()
+    assert "## Ranking" in report and "Gertrud-Violett/TurboTools" in report
+    assert not list(out.parent.glob(".gt35v.*"))  # no temporary folders left beside it
+    assert "compare" in stderr  # the tqdm progress bar went to stderr
+
+
+def test_refuses_a_non_empty_folder_without_force(tmp_path):
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    code, stdout, stderr = run_cli(["compare", str(GT35V), "--out", str(out)])
+    assert code == 2 and "not empty" in stderr and "--force" in stderr and stdout == ""
+    assert (out / "keep.txt").read_text() == "mine" and [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+def test_force_replaces_the_folder_atomically(full, tmp_path):
+    out = tmp_path / "again"
+    out.mkdir()
+    (out / "old.txt").write_text("old")
+    code, stdout, stderr = run_cli(["compare", str(GT35V), "--out", str(out), "--families", "canova",
+                                    "--protocols", "in_map,drop_lowest", "--no-figures", "--force"])
+    assert code == 0, stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert "old.txt" not in names and {"metrics.csv", "report.md", "sanity.csv"} <= set(names)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["again"]
+    assert "ranking on" in stdout and "| 1 | canova |" in stdout
+
+
+def test_bad_family_and_protocol_names_exit_2(tmp_path):
+    code, _, err = run_cli(["compare", str(GT35V), "--out", str(tmp_path / "x"), "--families", "nope"])
+    assert code == 2 and "unknown compressor family 'nope'" in err
+    code, _, err = run_cli(["compare", str(GT35V), "--out", str(tmp_path / "y"), "--protocols", "sideways"])
+    assert code == 2 and "unknown protocol" in err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+    assert not list(Path(tmp_path).glob(".*"))
+
+
+def load_compare_maps():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("compare_maps", REPO / "fits" / "compare_maps.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_compare_maps_summarises_several_maps(full, tmp_path):
+    """Two compressor maps of <= 64 points (the solvers compiled for the acceptance run are reused) and a
+    file that is not a map: the summary names the winner per map and the unreadable file."""
+    mod = load_compare_maps()
+    bad = tmp_path / "not_a_map.csv"
+    bad.write_text("# kind: compressor\nspeed_corr_rpm,mass_flow_corr_kg_s,pressure_ratio\n1,0.1,oops\n")
+    eck = CANONICAL / "eckardt_impeller_O_pressure_ratio.csv"
+    out = tmp_path / "many"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("JTURBO_JAX_CACHE", str(CACHE))
+        err = io.StringIO()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            code = mod.main([str(GT35V), str(eck), str(bad), "--out", str(out), "--families", "canova,mueller",
+                             "--protocols", "in_map,drop_lowest"])
+    assert code == 0, err.getvalue()[-2000:]
+    names = {p.name for p in out.iterdir()}
+    assert {"summary.md", "summary.csv", "wins.csv", "metrics.csv", "sanity.csv", "maps"} <= names
+    assert {p.name for p in (out / "maps").iterdir()} == {"gt35v_compressor", "eckardt_impeller_O_pressure_ratio"}
+    import pandas as pd
+
+    summary = pd.read_csv(out / "summary.csv")
+    assert set(summary.map) == {"gt35v_compressor", "eckardt_impeller_O_pressure_ratio"}
+    assert set(summary.family) == {"canova", "mueller"}
+    wins = pd.read_csv(out / "wins.csv")
+    assert set(wins.protocol) == {"in_map", "drop_lowest"}
+    assert (wins.groupby("protocol").maps_won.sum() == 2).all()
+    text = (out / "summary.md").read_text()
+    assert "## Winner per map" in text and "not_a_map" in text and "could not be compared" in text
+    metrics = pd.read_csv(out / "metrics.csv")
+    assert set(metrics.map) == {"gt35v_compressor", "eckardt_impeller_O_pressure_ratio"}
+    # refuses to overwrite
+    assert mod.main([str(GT35V), "--out", str(out)]) == 2

@@ -1,0 +1,9 @@
+"""Paths of the shared turbine maps (a plain module, importable by the turbine test files and conftest)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+CANONICAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "maps" / "canonical"
+TURBOTOOLS = CANONICAL / "turbotools_fixed_turbine.csv"
+NPSS_TURBINES = sorted(CANONICAL.glob("npss_*_turbine.csv"))
