@@ -13,7 +13,8 @@ reference fit (of the unperturbed map) perturbed by 1 % (seeded; 5 % already sen
 across the pole into other basins, for SciPy as for jturbo). Every solver gets the same initial guesses:
 
 * jturbo ``fit_batch`` (one jit-compiled batched solve, default work queue of 64 lanes; compile time
-  reported separately),
+  reported separately): headline with ``covariance=False`` (the same work as SciPy's least_squares,
+  which computes no covariance), and the default with covariance, rank and conditioning by SVD,
 * a Python loop of ``scipy.optimize.least_squares(method="lm")`` with a hand-written numpy
   analytic Jacobian, and with finite differences (same tolerances 1e-10),
 * ``optimistix.LevenbergMarquardt`` under ``jax.vmap`` (reference implementation),
@@ -199,8 +200,9 @@ def run(n_problems: int, repeats: int, quiet: bool):
     one = (MA[0], PHI[0], PSI[0])
 
     # --- compile everything first (compile times reported separately)
-    first = fit_batch(residual, K0, data)
+    first = fit_batch(residual, K0, data, covariance=False)
     compile_s = first.timings["compile_s"]
+    compile_cov_s = fit_batch(residual, K0, data).timings["compile_s"]
     budget = int(np.max(first.n_steps))
     variant_opts = {
         "vmap_while": {"queue_width": 0},
@@ -208,7 +210,8 @@ def run(n_problems: int, repeats: int, quiet: bool):
         f"fixed_budget_{budget}": {"loop": "fixed", "budget": budget},
         f"fixed_budget_{budget // 2}": {"loop": "fixed", "budget": budget // 2},
     }
-    variant_compile = {k: fit_batch(residual, K0, data, solver_options=o).timings["compile_s"] for k, o in variant_opts.items()}
+    variant_compile = {k: fit_batch(residual, K0, data, covariance=False, solver_options=o).timings["compile_s"]
+                       for k, o in variant_opts.items()}
     ox_batch, ox_one = optimistix_solver()
     args = (jnp.asarray(K0), jnp.asarray(MA), jnp.asarray(PHI), jnp.asarray(PSI))
     t0 = time.perf_counter()
@@ -220,11 +223,12 @@ def run(n_problems: int, repeats: int, quiet: bool):
 
     # --- timings, round-robin so that every solver sees the same machine load
     runners = {
-        "jturbo": lambda: fit_batch(residual, K0, data),
+        "jturbo": lambda: fit_batch(residual, K0, data, covariance=False),
+        "jturbo_with_covariance": lambda: fit_batch(residual, K0, data),
         "scipy_lm_analytic": lambda: scipy_loop(K0, MA, PHI, PSI, True),
         "scipy_lm_fd": lambda: scipy_loop(K0, MA, PHI, PSI, False),
         "optimistix": lambda: jax.block_until_ready(ox_exe(*args)),
-        **{k: (lambda o=o: fit_batch(residual, K0, data, solver_options=o)) for k, o in variant_opts.items()},
+        **{k: (lambda o=o: fit_batch(residual, K0, data, covariance=False, solver_options=o)) for k, o in variant_opts.items()},
     }
     # fast solvers repeat their batch inside one timed window of >= WINDOW_S, so that every solver's
     # time averages the machine load over a similar interval (a 20 ms batch alone is a lottery on a
@@ -292,6 +296,10 @@ def run(n_problems: int, repeats: int, quiet: bool):
         "ratio_vs_analytic": fps["jturbo"] / fps["scipy_lm_analytic"],
         "ratio_vs_fd": fps["jturbo"] / fps["scipy_lm_fd"],
         "ratio_vs_optimistix": fps["jturbo"] / fps["optimistix"],
+        "jturbo_with_covariance_fits_per_s": fps["jturbo_with_covariance"],
+        "ratio_with_covariance_vs_analytic": fps["jturbo_with_covariance"] / fps["scipy_lm_analytic"],
+        "ratio_with_covariance_vs_fd": fps["jturbo_with_covariance"] / fps["scipy_lm_fd"],
+        "compile_with_covariance_s": compile_cov_s,
         "ratio_vs_analytic_best": fps_best("jturbo") / fps_best("scipy_lm_analytic"),
         "ratio_vs_fd_best": fps_best("jturbo") / fps_best("scipy_lm_fd"),
         "batches_per_timed_window": inner,
@@ -299,6 +307,8 @@ def run(n_problems: int, repeats: int, quiet: bool):
         "cpu_s_per_fit": {k: float(np.median(v)) / n_problems for k, v in cpu.items()},
         "ratio_vs_analytic_cpu": float(np.median(cpu["scipy_lm_analytic"]) / np.median(cpu["jturbo"])),
         "ratio_vs_fd_cpu": float(np.median(cpu["scipy_lm_fd"]) / np.median(cpu["jturbo"])),
+        "ratio_with_covariance_vs_analytic_cpu": float(np.median(cpu["scipy_lm_analytic"]) / np.median(cpu["jturbo_with_covariance"])),
+        "ratio_with_covariance_vs_fd_cpu": float(np.median(cpu["scipy_lm_fd"]) / np.median(cpu["jturbo_with_covariance"])),
         "ratio_vs_analytic_per_repeat": [float(a / j) for a, j in zip(times["scipy_lm_analytic"], times["jturbo"])],
         "ratio_vs_fd_per_repeat": [float(a / j) for a, j in zip(times["scipy_lm_fd"], times["jturbo"])],
         "compile_s": compile_s,
@@ -320,7 +330,8 @@ def run(n_problems: int, repeats: int, quiet: bool):
         "scipy_fd_nfev_mean": float(np.mean(sf_nfev)),
         "optimistix_steps_mean": float(np.mean(ox_steps)),
         "single_converged": bool(single.converged),
-        "spread": {k: spread(times[k], n_problems) for k in ("jturbo", "scipy_lm_analytic", "scipy_lm_fd", "optimistix")},
+        "spread": {k: spread(times[k], n_problems) for k in
+                   ("jturbo", "jturbo_with_covariance", "scipy_lm_analytic", "scipy_lm_fd", "optimistix")},
         "loop_variants": variants,
         "targets": {},
         "machine": {"cpu_count": os.cpu_count(), "load_avg": list(os.getloadavg()), "python": platform.python_version(),
@@ -338,7 +349,8 @@ def run(n_problems: int, repeats: int, quiet: bool):
 def table(o) -> str:
     sp = o["spread"]
     rows = [
-        ("jturbo fit_batch (LM, work queue)", sp["jturbo"], f"compile {o['compile_s']:.2f} s"),
+        ("jturbo fit_batch (LM, work queue)", sp["jturbo"], f"compile {o['compile_s']:.2f} s (covariance=False, like SciPy)"),
+        ("jturbo fit_batch + covariance/rank", sp["jturbo_with_covariance"], f"compile {o['compile_with_covariance_s']:.2f} s (default)"),
         ("optimistix LM (vmapped)", sp["optimistix"], f"compile {o['optimistix_compile_s']:.2f} s"),
         ("scipy lm, analytic Jacobian (loop)", sp["scipy_lm_analytic"], ""),
         ("scipy lm, finite differences (loop)", sp["scipy_lm_fd"], ""),
@@ -354,6 +366,9 @@ def table(o) -> str:
         f"ratio vs scipy analytic: {o['ratio_vs_analytic']:.1f}x (target >= 10x: {'met' if o['targets']['ratio_vs_analytic>=10'] else 'NOT met'})",
         f"ratio vs scipy FD:       {o['ratio_vs_fd']:.1f}x (target >= 30x: {'met' if o['targets']['ratio_vs_fd>=30'] else 'NOT met'})",
         f"ratio vs optimistix:     {o['ratio_vs_optimistix']:.1f}x",
+        f"with covariance (default fit_batch): {o['ratio_with_covariance_vs_analytic']:.1f}x analytic, "
+        f"{o['ratio_with_covariance_vs_fd']:.1f}x FD (CPU time: {o['ratio_with_covariance_vs_analytic_cpu']:.1f}x, "
+        f"{o['ratio_with_covariance_vs_fd_cpu']:.1f}x)",
         f"max rel cost diff jturbo vs scipy: {o['max_rel_cost_diff']:.2e} (<= 1e-6: {o['targets']['max_rel_cost_diff<=1e-6']}); "
         f"optimistix vs scipy: {o['optimistix_max_rel_cost_diff']:.2e}",
         f"least_squares first call {o['least_squares_first_call_s']:.2f} s (compile {o['least_squares_first_call_compile_s']:.2f} s), "

@@ -15,8 +15,10 @@ refused unless ``--force`` (then it is replaced, again by a rename). Progress go
 (efficiency errors in percentage points; non-finite numbers as ``null``). Without ``--json`` the
 ranking table is printed.
 
-Families are compared, and figures drawn, in ``--workers`` processes at once (default: the CPU cores, at
-most 4; :mod:`jturbo.lab.parallel`); the results do not depend on it.
+``--workers N`` compares the families, and draws the figures, in N spawned processes
+(:mod:`jturbo.lab.parallel`; the results do not depend on it). The default is 1: each worker imports JAX
+and traces its families' solvers again, which measured slower than one process on the shared 2-core
+machine this was developed on (see README); it pays off with idle cores.
 
 JAX's persistent compilation cache is enabled (:func:`enable_compilation_cache`): the first run compiles
 (cold), later runs load the compiled solvers from ``~/.cache/jturbo/jax`` (``$JTURBO_JAX_CACHE``
@@ -91,9 +93,9 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the metrics and sanity tables as one JSON object")
     p.add_argument("--no-figures", action="store_true", help="write the tables and report without figures")
     p.add_argument("--no-batch", action="store_true", help="fit one split after the other (no vmapped batches)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="processes to compare families and draw figures in (default: the CPU cores, at "
-                        "most 4; 1 = this process only)")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="processes to compare families and draw figures in (default 1: this process; "
+                        "pays off only with idle cores, see jturbo.lab.parallel)")
     p.set_defaults(handler=run)
 
 
@@ -134,14 +136,14 @@ def run(args) -> int:
     from jturbo.lab.compare import compare
     from jturbo.lab.report import write_report
 
-    from jturbo.lab.parallel import default_workers, make_executor
+    from jturbo.lab.parallel import make_executor
     from jturbo.lab.protocols import resolve_protocols
 
     path = input_path(args)
     m = read_map(path, format=args.format, kind=args.kind)
     warn_all(m)
     resolve_protocols(args.protocols)  # a bad name fails before any work
-    workers = default_workers() if args.workers is None else args.workers
+    workers = args.workers
     if workers < 1:
         raise JturboError(f"--workers must be >= 1, got {workers}")
     executor = make_executor(workers) if workers > 1 else None

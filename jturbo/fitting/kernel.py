@@ -209,6 +209,16 @@ def _map_axes(fn, tree, axes):
     return jax.tree_util.tree_map(lambda ax, sub: _map_axes(fn, sub, ax), axes, tree, is_leaf=lambda x: x is None)
 
 
+def _select_axes(mask, a, b, axes):
+    """Per-lane ``where(mask, a, b)`` on the batched leaves (vmap axis 0 in prefix tree ``axes``); shared
+    leaves (axis None) are the same in a and b and are returned as they are."""
+    if axes is None:
+        return a
+    if isinstance(axes, int) and not isinstance(axes, bool):
+        return jax.tree_util.tree_map(lambda u, v: jnp.where(mask.reshape((-1,) + (1,) * (u.ndim - 1)), u, v), a, b)
+    return jax.tree_util.tree_map(lambda ax, u, v: _select_axes(mask, u, v, ax), axes, a, b, is_leaf=lambda x: x is None)
+
+
 def _queue_width(spec: SolverSpec, batch: int) -> int:
     opts = dict(spec.options)
     if spec.method != "lm" or opts.get("loop") != "while" or opts.get("unroll") != 1:
@@ -240,31 +250,50 @@ def batch_kernel(spec: SolverSpec, in_axes: tuple, p0, data, weights, bounds, to
     z0 = jax.vmap(lambda p: space.z_from_p(p, bounds))(p0)
     options = _solver_options(spec, tols, LMOptions, batched=True)
     ops = DenseOps(fun_z, options.linear_solver)
-    states = jax.vmap(lambda z, a: lm_init(ops, z, a, options), in_axes=(0, args_axes))(z0, args)
 
-    def take(idx):
-        return lambda a: a[idx]
+    def gather(idx):
+        sub = ProblemArgs(*(_map_axes(lambda a: a[idx], a, ax) for a, ax in zip(args, args_axes)))
+        return jax.vmap(lambda z, a: lm_init(ops, z, a, options), in_axes=(0, args_axes))(z0[idx], sub), sub
+
+    def lane_where(mask, a, b):
+        return jax.tree_util.tree_map(lambda u, v: jnp.where(mask.reshape((-1,) + (1,) * (u.ndim - 1)), u, v), a, b)
+
+    # the working set (W lanes) is the loop carry; only the per-problem results are stored for all B
+    slots = jnp.arange(W)
+    ws, wargs = gather(slots)
+    out = _LaneResult(z0, jnp.zeros(B, jnp.int32), jnp.full(B, T.RUNNING, jnp.int32), jnp.zeros(B))
 
     def cond(c):
-        st, slots, _ = c
-        return jnp.any(st.termination_code[slots] == T.RUNNING)
+        return jnp.any(c[0].termination_code == T.RUNNING)
 
     def body(c):
-        st, slots, nxt = c
-        sub = jax.tree_util.tree_map(take(slots), st)
-        sub_args = ProblemArgs(*(_map_axes(take(slots), a, ax) for a, ax in zip(args, args_axes)))
-        new = jax.vmap(lambda s, a: lm_step(ops, s, a, options), in_axes=(0, args_axes))(sub, sub_args)
-        running = sub.termination_code == T.RUNNING
-        new = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(running.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, sub)
-        st = jax.tree_util.tree_map(lambda a, b: a.at[slots].set(b), st, new)
+        ws, wargs, slots, nxt, out = c
+        running = ws.termination_code == T.RUNNING
+        new = lane_where(running, jax.vmap(lambda s, a: lm_step(ops, s, a, options), in_axes=(0, args_axes))(ws, wargs), ws)
+        finished = running & (new.termination_code != T.RUNNING)
+        idx = jnp.where(finished, slots, B)  # out of range: dropped
+        out = _LaneResult(*(o.at[idx].set(v, mode="drop") for o, v in
+                            zip(out, (new.x, new.n_steps, new.termination_code, new.grad_scaled))))
         done = new.termination_code != T.RUNNING
         cand = nxt + jnp.cumsum(done) - 1
         refill = done & (cand < B)
-        return st, jnp.where(refill, cand, slots), nxt + jnp.sum(refill)
+        slots = jnp.where(refill, cand, slots)
+        fresh, fresh_args = gather(jnp.minimum(slots, B - 1))
+        ws = lane_where(refill, fresh, new)
+        wargs = ProblemArgs(*(_select_axes(refill, f, w, ax) for f, w, ax in zip(fresh_args, wargs, args_axes)))
+        return ws, wargs, slots, nxt + jnp.sum(refill), out
 
-    states, _, _ = lax.while_loop(cond, body, (states, jnp.arange(W), jnp.asarray(W)))
-    return jax.vmap(lambda st, a: _finish(spec, fun_phys, st, a), in_axes=(0, args_axes))(states, args)
+    *_, out = lax.while_loop(cond, body, (ws, wargs, slots, jnp.asarray(W), out))
+    return jax.vmap(lambda st, a: _finish(spec, fun_phys, st, a), in_axes=(0, args_axes))(out, args)
+
+
+class _LaneResult(NamedTuple):
+    """What :func:`_finish` needs of a final solver state."""
+
+    x: Any
+    n_steps: Any
+    termination_code: Any
+    grad_scaled: Any
 
 
 # ----------------------------------------------------------------------------- compile cache

@@ -1,19 +1,17 @@
 """Scale-out layer (a): a batch of fits spread over the local devices with ``jax.sharding``.
 
-The in-house batched solve (:func:`jturbo.fitting.kernel.solve_kernel` under ``vmap``: LM /
-Gauss-Newton / first-order, a pure function of static-shape arrays) is compiled for a one-axis
-:class:`jax.sharding.Mesh` of the devices, with the leading batch axis of every batched argument
-(initial vectors, batched data, batched weights) split over the mesh axis
-(``NamedSharding(mesh, PartitionSpec("batch"))``) and the shared arguments (bounds, tolerances,
-``data_in_axes=None`` data) replicated. Two partitioners are available:
+The in-house batched solve (:func:`jturbo.fitting.kernel.batch_kernel`, what ``fit_batch`` runs:
+LM as a work queue of ``queue_width`` lanes for large batches, else vmapped solves; a pure function
+of static-shape arrays) is compiled for a one-axis :class:`jax.sharding.Mesh` of the devices, with the
+leading batch axis of every batched argument (initial vectors, batched data, batched weights) split
+over the mesh axis (``NamedSharding(mesh, PartitionSpec("batch"))``) and the shared arguments
+(bounds, tolerances, ``data_in_axes=None`` data) replicated. Two partitioners:
 
-* ``partitioner="jit"`` (default): ``jax.jit`` with those ``in_shardings``/``out_shardings``; the
-  SPMD partitioner splits every batched operation, and the vmapped ``while_loop``'s predicate ("any
-  lane still running") becomes an all-reduce, so all devices iterate until the slowest lane overall;
-* ``partitioner="shard_map"``: ``jax.shard_map`` of the vmapped kernel, each device looping on its own
-  block until *its* slowest lane is done. Measured on this CPU (JAX 0.10.2), its executable runs 4x
-  (one device) to 20x (two host devices) slower than the ``jit`` one for the same program, so it is
-  kept only as an alternative for accelerators.
+* ``partitioner="shard_map"`` (default): ``jax.shard_map`` of the batch kernel; every device runs
+  the kernel on its own block of lanes (its own work queue, its own loop), no communication;
+* ``partitioner="jit"``: ``jax.jit`` with those ``in_shardings``/``out_shardings``, left to the SPMD
+  partitioner; the loop predicate becomes an all-reduce and the work queue's gathers over the
+  sharded batch axis become collectives (measured slower here; kept for experiments).
 
 The batch is padded to a multiple of the device count with dummy problems (copies of the last
 problem, dropped from the result; see :mod:`jturbo.fitting.shards`). Lanes do not interact, so the
@@ -28,12 +26,12 @@ threads wait forever in ``CpuPjRtRawLoadedExecutable::Execute``; reproduced here
 ``shard_map`` of ``jnp.linalg.cholesky``, and with two single-device calls on two devices). On a
 multi-device CPU mesh this module therefore
 
-* runs the solve sharded *without* the covariance stage (the LM kernel's Cholesky is unrolled into
-  plain arithmetic for up to 16 free parameters, so the solve has no custom calls), then computes
-  the covariance, rank, conditioning and singular check of every lane in a second, one-device vmapped
-  program (:func:`covariance_kernel`, the same formulas as ``solve_kernel``'s covariance stage);
+* runs the solve sharded *without* the covariance stage (in batches the LM kernel's Cholesky is
+  unrolled into plain arithmetic for up to ``UNROLL_MAX_N`` (currently 12) free parameters, so the
+  solve has no custom calls), then computes the covariance, rank, conditioning and singular check of every lane in a second, one-device vmapped
+  program (:func:`covariance_kernel`, the same formulas as the kernel's own covariance stage);
 * refuses (:class:`ShardingUnsafeError`, before anything runs) a sharded solve whose compiled program
-  still contains a custom call (more than 16 free parameters, ``linear_solver="qr"``, a residual that
+  still contains a custom call (more than ``UNROLL_MAX_N`` free parameters, ``linear_solver="qr"``, a residual that
   calls linear algebra or host callbacks); use ``backend="processes"`` for those.
 
 On GPU/TPU meshes the whole kernel, covariance included, runs sharded in one program. Do not use
@@ -57,8 +55,8 @@ from jturbo.errors import JturboError
 from jturbo.fitting import termination as T
 from jturbo.fitting.batch import BatchSolver
 from jturbo.fitting.covariance import covariance_from_jacobian
-from jturbo.fitting.kernel import LEAST_SQUARES_METHODS, SolverSpec, _shape_key, solve_kernel
-from jturbo.fitting.levenberg_marquardt import is_converged
+from jturbo.fitting.kernel import LEAST_SQUARES_METHODS, SolverSpec, _shape_key, batch_kernel
+from jturbo.fitting.levenberg_marquardt import UNROLL_MAX_N, is_converged
 from jturbo.fitting.problem import FitInputError, ProblemArgs, make_flat_residual, value_and_jacobian
 from jturbo.fitting.result import FitResult
 from jturbo.fitting.shards import _map_batched, make_solver, pad_args, split_kwargs, take_raw
@@ -68,7 +66,7 @@ class ShardingUnsafeError(JturboError, RuntimeError):
     """The sharded solve would run custom calls concurrently on several host CPU devices (deadlocks)."""
 
 AXIS = "batch"
-PARTITIONERS = ("jit", "shard_map")
+PARTITIONERS = ("shard_map", "jit")
 _BATCHED = object()
 _CACHE: "OrderedDict[Any, Any]" = OrderedDict()
 CACHE_SIZE = 32
@@ -108,13 +106,13 @@ COVARIANCE_FIELDS = (
 
 
 def covariance_kernel(spec: SolverSpec, p, data, weights, bounds, code) -> dict:
-    """The covariance stage of :func:`jturbo.fitting.kernel.solve_kernel` for one solved lane.
+    """The covariance stage of the batch kernel (``kernel._finish`` with covariance) for one solved lane.
 
     ``p``: the solved full physical vector (fixed elements included), ``code``: the solver's
     termination code. Evaluates the weighted residual and its Jacobian in physical free-parameter
     space at p, then s^2 (J^T J)^-1 with rank/conditioning (:func:`covariance_from_jacobian`) and,
     for lm/gauss_newton, turns a converged but rank-deficient fit into ``singular`` -- as
-    ``solve_kernel`` does with ``covariance=True``.
+    the kernel does with ``covariance=True``.
     """
     space = spec.space
     _, fun_phys = make_flat_residual(space, spec.residual, spec.has_weights)
@@ -152,7 +150,7 @@ def _remember(key, value):
 class ShardedBatchSolver:
     """A :class:`BatchSolver` whose batch axis is split over the devices of a one-axis mesh."""
 
-    def __init__(self, solver: BatchSolver, mesh: Mesh, partitioner: str = "jit"):
+    def __init__(self, solver: BatchSolver, mesh: Mesh, partitioner: str = "shard_map"):
         if len(mesh.axis_names) != 1:
             raise FitInputError(f"the mesh must have one axis (the batch axis), got {mesh.axis_names}")
         if partitioner not in PARTITIONERS:
@@ -191,7 +189,9 @@ class ShardedBatchSolver:
         hit = _CACHE.get(key)
         if hit is None:
             spec, in_axes = self.solve_spec, self.solver.in_axes
-            batched = jax.vmap(lambda *a: solve_kernel(spec, *a), in_axes=in_axes)
+            def batched(*a):
+                return batch_kernel(spec, in_axes, *a)
+
             out_sharding = NamedSharding(self.mesh, PartitionSpec(self.axis))
             if self.partitioner == "shard_map":
                 fn = jax.jit(jax.shard_map(batched, mesh=self.mesh, in_specs=self.in_specs(args),
@@ -213,7 +213,7 @@ class ShardedBatchSolver:
                 f"the sharded solve contains custom calls {calls}; running them concurrently on "
                 f"{self.n_devices} host CPU devices deadlocks in JAX {jax.__version__} (docs/scaling.md). "
                 "Use backend='processes' (or 'dask'), or keep the solve free of linear-algebra calls "
-                "(at most 16 free parameters with the default Cholesky solver, no jnp.linalg in the residual)."
+                f"(at most {UNROLL_MAX_N} free parameters with the default linear solver, no jnp.linalg in the residual)."
             )
         return exe, dt, cached
 
@@ -273,7 +273,7 @@ def fit_batch_sharded(
     data_batched: Any,
     *,
     devices: int | Sequence[Any] | None = None,
-    partitioner: str = "jit",
+    partitioner: str = "shard_map",
     weights=None,
     data_in_axes: Any = 0,
     **lsq_kwargs,
@@ -281,7 +281,7 @@ def fit_batch_sharded(
     """:func:`jturbo.fitting.fit_batch` with the batch split over local devices (same result).
 
     ``devices``: None (all local devices), an int n (the first n) or a list of devices.
-    ``partitioner``: ``"jit"`` (sharded ``jax.jit``, default) or ``"shard_map"`` (module docstring).
+    ``partitioner``: ``"shard_map"`` (default) or ``"jit"`` (sharded ``jax.jit``; module docstring).
     ``lsq_kwargs``: as for ``fit_batch`` (method, transform, free, covariance, solver_options,
     max_steps, rtol, atol, gtol, throw). ``timings`` gain ``n_devices`` and ``padded_batch``.
     """

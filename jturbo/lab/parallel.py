@@ -10,6 +10,12 @@ families were asked for; the figures are then rendered the same way, one figure 
 taken by whichever worker is free (dynamic balancing). Every worker enables the same persistent
 compilation cache as the parent (when the parent has one), so what one process compiled the others load.
 
+Cost: every worker imports JAX and matplotlib and traces its families' solvers and predictions again
+(the compiled executables come from the cache, the tracing does not), and each figure task receives
+the pickled comparison. Measured on a shared, loaded 2-core machine, two workers were slower than one
+process (README, "Performance"), so ``jturbo compare`` defaults to one process; with idle cores and
+many families the pool pays off.
+
 The result is the same as the single-process :func:`jturbo.lab.compare.compare` (same fits, same rows in
 the same order); only the timings differ. Families passed as objects must be picklable and importable
 in the workers (registry families are passed by name).
@@ -17,7 +23,6 @@ in the workers (registry families are passed by name).
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -50,15 +55,6 @@ def make_executor(workers: int) -> ProcessPoolExecutor:
 
     return ProcessPoolExecutor(max_workers=int(workers), mp_context=mp.get_context("spawn"),
                                initializer=_init_worker, initargs=(current_cache_dir(),))
-
-
-def default_workers() -> int:
-    """Worker processes for ``jturbo compare``: the usable CPU cores, at most 4 (1: no pool)."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:
-        n = os.cpu_count() or 1
-    return max(1, min(4, n))
 
 
 def _compare_one(m, family, protocols, options):

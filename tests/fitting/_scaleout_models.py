@@ -49,14 +49,15 @@ def rational_problems(n_problems: int, n_points: int = 16, seed: int = 0, noise:
 def case(name: str):
     """(params0_batched, data, fit kwargs, truth broadcast to (B,)) of a named test case.
 
-    * ``plain``: 5 problems (odd: padding on 2 devices/workers), batched data.
+    * ``plain``: 5 problems (odd: padding on 2 devices/workers), batched data, LM work queue of 2
+      lanes (``queue_width=2``: the queue path that large batches take, on a tiny batch).
     * ``masked``: 3 problems, batched weights masking the last 4 points, whose y are corrupted
       (a broken mask would bias the fit), and a Positive transform on k3.
     * ``shared``: one dataset shared by 4 lanes (``data_in_axes=None``), different initial guesses.
     """
     if name == "plain":
         p0, data, t = rational_problems(5, seed=1)
-        return p0, data, {}, t
+        return p0, data, {"solver_options": {"queue_width": 2}}, t
     if name == "masked":
         p0, data, t = rational_problems(3, n_points=20, seed=2)
         w = np.ones_like(data["y"])

@@ -25,10 +25,10 @@ def main() -> None:
         out["cases"][name] = dict(summary(r), devices_used=r.timings["devices_used"],
                                   padded_batch=r.timings["padded_batch"],
                                   covariance_stage=r.timings["covariance_stage"])
-    # the alternative partitioner (shard_map) on the padded case
+    # the alternative partitioner (sharded jax.jit) on the padded case
     p0, data, kw, _ = case("plain")
-    r = fit_batch_distributed(rational_residual, p0, data, backend="sharded", n_workers=2, partitioner="shard_map", **kw)
-    out["shard_map_plain"] = dict(summary(r), devices_used=r.timings["devices_used"])
+    r = fit_batch_distributed(rational_residual, p0, data, backend="sharded", n_workers=2, partitioner="jit", **kw)
+    out["jit_plain"] = dict(summary(r), devices_used=r.timings["devices_used"])
     # 17 free parameters: the LM step uses LAPACK's Cholesky, which must be refused (it can deadlock)
     p0, data, _ = linear_problems()
     try:

@@ -58,11 +58,11 @@ def test_custom_calls_on_several_cpu_devices_are_refused(two_device_run):
     assert out["unsafe"] is not None and "lapack" in out["unsafe"] and "backend='processes'" in out["unsafe"]
 
 
-@pytest.mark.parametrize("name", CASES + ("shard_map_plain",))
+@pytest.mark.parametrize("name", CASES + ("jit_plain",))
 def test_sharded_equals_one_device(two_device_run, name):
     out, refs = two_device_run
-    if name == "shard_map_plain":
-        (ref, truth), got = refs["plain"], out["shard_map_plain"]
+    if name == "jit_plain":
+        (ref, truth), got = refs["plain"], out["jit_plain"]
         assert got["devices_used"] == 2
     else:
         (ref, truth), got = refs[name], out["cases"][name]

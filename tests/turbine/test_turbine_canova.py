@@ -26,6 +26,10 @@ def test_noise_free_truth_recovered(synthetic_exact, canova_synthetic_exact):
         np.testing.assert_allclose(fit.params["flow"][key], tp[key], rtol=1e-6, atol=1e-9)
     assert float(fit.params["flow"]["g"]) == pytest.approx(tp["g"], rel=1e-6)
     np.testing.assert_allclose(fit.params["eff"]["a"], _true_eff_rows(truth), rtol=1e-6, atol=1e-9)
+    # the effective inlet area in m^2 (Omega Cd(beta_ref), corrected kg/s map with a stated reference)
+    t = truth.turbine
+    omega_cd = [t.area_m2(xi) * t.discharge_coefficient(fit.scales.ratio_ref, xi) for xi in truth.vanes]
+    np.testing.assert_allclose(fit.family.inlet_area_m2(fit, m), omega_cd, rtol=1e-6)
     # predictions at the points and in between vane positions (linear interpolation of the coefficients)
     np.testing.assert_allclose(fit.predict_mass_flow(m.speed, m.expansion_ratio, m.vane_position), truth.mass_flow,
                                rtol=1e-6)

@@ -65,10 +65,11 @@ def test_canova_flow_is_c1_along_expansion_ratio_at_the_critical_ratio():
     beta_c = beta_0 - 1.0 + 1.0 / float(thermo.critical_pressure_ratio(n))
     d = jnp.array([0.08, -0.02])
 
-    def q(b):
-        return float(cv.orifice_flow(1.2, d, n, g, scales, speed, b, 0.01, True))
+    flow = jax.jit(lambda b: cv.orifice_flow(1.2, d, n, g, scales, speed, b, 0.01, True))
+    grad = jax.jit(jax.grad(lambda b: cv.orifice_flow(1.2, d, n, g, scales, speed, b, 0.01, True)))
 
-    grad = jax.grad(lambda b: cv.orifice_flow(1.2, d, n, g, scales, speed, b, 0.01, True))
+    def q(b):
+        return float(flow(b))
     for h in (1e-4, 1e-5):
         left, right = _one_sided_slopes(q, beta_c, h)
         assert abs(left - right) < 50 * h * abs(right) + 1e-12

@@ -30,13 +30,13 @@ def test_canova_families_pass_every_check(request, which, turbotools, synthetic_
         assert s["frac_nonmonotone_vane"] == 0.0
 
 
-def test_the_checks_discriminate(turbotools, synthetic_noisy):
+def test_the_checks_discriminate(turbotools):
     """The scores fail where a family's physics does: J&K's area grows linearly with beta (no choke
     saturation); Moraal's speed-independent nozzle puts the zero-flow ratio far from 1 at 10 % speed."""
     jk = turbine_sanity(get_family("jk_effective_area").fit(turbotools), turbotools)
     assert "choke_saturation" in failed_checks(jk)
     assert jk["scores"]["choke_slope"] > THRESHOLDS["choke_slope"]
-    m = synthetic_noisy[0]
+    m = turbotools
     noz = turbine_sanity(get_family("vgt_nozzle").fit(m), m)
     assert "beta0_low_speed" in failed_checks(noz)
     assert noz["scores"]["beta0_low_speed"] > 2 * THRESHOLDS["beta0_low_speed"]
