@@ -6,7 +6,8 @@ The same N rational fits y = (k1 + k2 x + k3 x^2) / (k4 - x) (4 parameters, nois
 known parameters, perturbed initial guesses) are solved by every backend:
 
 * ``local``: ``fit_batch`` in this process (one device);
-* ``sharded``: the batch split over 2 host CPU devices with ``jax.sharding`` (this script sets
+* ``sharded``: the batch split over 2 host CPU devices with ``jax.sharding``, partitioned by
+  ``shard_map`` (default) and by a sharded ``jax.jit`` (this script sets
   ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` before importing JAX);
 * ``processes``: a spawn pool of 2 JAX worker processes with a shared persistent compilation cache
   (fresh cache directory: the first pool compiles once, a second fresh pool loads from the cache);
@@ -64,7 +65,10 @@ def max_diff(a, b) -> float:
 
 
 def measure(call, repeats: int):
-    """(first result, first-call seconds, median warm seconds)."""
+    """(first result, first-call seconds, (best, median) warm seconds).
+
+    The best of the repeats is the throughput figure (least disturbed by other load on the machine).
+    """
     t0 = time.perf_counter()
     first = call()
     first_s = time.perf_counter() - t0
@@ -73,14 +77,22 @@ def measure(call, repeats: int):
         t0 = time.perf_counter()
         call()
         warm.append(time.perf_counter() - t0)
-    return first, first_s, statistics.median(warm)
+    return first, first_s, (min(warm), statistics.median(warm))
+
+
+def make_row(backend: str, workers: int, startup_s: float, measured, ref, n: int, **extra) -> dict:
+    """One table row from :func:`measure`'s output (``ref``: the local result, None for local itself)."""
+    r, first_s, (best_s, median_s) = measured
+    return {"backend": backend, "workers": workers, "startup_s": startup_s, "first_call_s": first_s,
+            "compile_s": r.timings["compile_s"], "warm_s": best_s, "warm_median_s": median_s, "fits_per_s": n / best_s,
+            "max_param_diff": 0.0 if ref is None else max_diff(r, ref), **extra}
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=384, help="number of fits")
     ap.add_argument("--points", type=int, default=40, help="points per fit")
-    ap.add_argument("--repeats", type=int, default=5, help="warm repeats (median)")
+    ap.add_argument("--repeats", type=int, default=7, help="warm repeats (best and median reported)")
     ap.add_argument("--workers", type=int, default=2, help="devices / processes / Dask workers")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     args = ap.parse_args(argv)
@@ -90,19 +102,16 @@ def main(argv=None) -> dict:
            "cpu_count": os.cpu_count(), "load_avg_1min_start": os.getloadavg()[0], "jax": jax.__version__,
            "rows": rows}
 
-    ref, first_s, warm_s = measure(lambda: fit_batch_distributed(residual, p0, data, backend="local"), args.repeats)
+    m = measure(lambda: fit_batch_distributed(residual, p0, data, backend="local"), args.repeats)
+    ref = m[0]
     assert ref.all_converged, ref.summary()
-    rows.append({"backend": "local", "workers": 1, "startup_s": 0.0, "first_call_s": first_s,
-                 "compile_s": ref.timings["compile_s"], "warm_s": warm_s, "fits_per_s": args.n / warm_s,
-                 "max_param_diff": 0.0})
+    rows.append(make_row("local", 1, 0.0, m, None, args.n))
 
-    n_dev = len(jax.devices())
-    if n_dev >= args.workers:
-        r, first_s, warm_s = measure(
-            lambda: fit_batch_distributed(residual, p0, data, backend="sharded", n_workers=args.workers), args.repeats)
-        rows.append({"backend": "sharded", "workers": args.workers, "startup_s": 0.0, "first_call_s": first_s,
-                     "compile_s": r.timings["compile_s"], "warm_s": warm_s, "fits_per_s": args.n / warm_s,
-                     "max_param_diff": max_diff(r, ref)})
+    if len(jax.devices()) >= args.workers:
+        for part in ("shard_map", "jit"):
+            m = measure(lambda: fit_batch_distributed(residual, p0, data, backend="sharded", n_workers=args.workers,
+                                                      partitioner=part), args.repeats)
+            rows.append(make_row(f"sharded ({part})", args.workers, 0.0, m, ref, args.n))
 
     cache = tempfile.mkdtemp(prefix="jturbo_jax_cache_")
     try:
@@ -111,15 +120,13 @@ def main(argv=None) -> dict:
             with FitPool(args.workers, cache_dir=cache) as pool:
                 pool.start()
                 startup = time.perf_counter() - t0
-                r, first_s, warm_s = measure(
-                    lambda: fit_batch_distributed(residual, p0, data, backend="processes", pool=pool), args.repeats)
-            t = r.timings
-            rows.append({"backend": label, "workers": args.workers, "startup_s": startup, "first_call_s": first_s,
-                         "compile_s": t["compile_s"], "warm_s": warm_s, "fits_per_s": args.n / warm_s,
-                         "max_param_diff": max_diff(r, ref), "compile_first_s": t["compile_first_s"],
-                         "compile_first_cache": t["compile_first_cache"],
-                         "shard_cache": [s["persistent_cache"] for s in t["shards"]],
-                         "shard_load_s": [s["compile_s"] for s in t["shards"]]})
+                m = measure(lambda: fit_batch_distributed(residual, p0, data, backend="processes", pool=pool),
+                            args.repeats)
+            t = m[0].timings
+            rows.append(make_row(label, args.workers, startup, m, ref, args.n, compile_first_s=t["compile_first_s"],
+                                 compile_first_cache=t["compile_first_cache"],
+                                 shard_cache=[s["persistent_cache"] for s in t["shards"]],
+                                 shard_load_s=[s["compile_s"] for s in t["shards"]]))
     finally:
         shutil.rmtree(cache, ignore_errors=True)
 
@@ -135,12 +142,9 @@ def main(argv=None) -> dict:
                                           dashboard_address=None) as cluster, distributed.Client(cluster) as client:
                 client.wait_for_workers(args.workers)
                 startup = time.perf_counter() - t0
-                r, first_s, warm_s = measure(
-                    lambda: fit_batch_distributed(residual, p0, data, backend="dask", client=client, cache_dir=cache,
-                                                  compile_first=True), args.repeats)
-            rows.append({"backend": "dask", "workers": args.workers, "startup_s": startup, "first_call_s": first_s,
-                         "compile_s": r.timings["compile_s"], "warm_s": warm_s, "fits_per_s": args.n / warm_s,
-                         "max_param_diff": max_diff(r, ref)})
+                m = measure(lambda: fit_batch_distributed(residual, p0, data, backend="dask", client=client,
+                                                          cache_dir=cache, compile_first=True), args.repeats)
+            rows.append(make_row("dask", args.workers, startup, m, ref, args.n))
         finally:
             shutil.rmtree(cache, ignore_errors=True)
     out["load_avg_1min_end"] = os.getloadavg()[0]
@@ -151,12 +155,14 @@ def main(argv=None) -> dict:
     else:
         print(f"{args.n} fits, 4 parameters, {args.points} points each; {os.cpu_count()} CPUs, "
               f"load average {out['load_avg_1min_start']:.1f} -> {out['load_avg_1min_end']:.1f}")
-        head = f"{'backend':<26}{'workers':>8}{'startup s':>11}{'1st call s':>12}{'compile s':>11}{'warm s':>10}{'fits/s':>11}{'max |dp|':>10}"
+        head = (f"{'backend':<26}{'workers':>8}{'startup s':>11}{'1st call s':>12}{'compile s':>11}{'warm s':>10}"
+                f"{'median s':>10}{'fits/s':>11}{'max |dp|':>10}")
         print(head)
         print("-" * len(head))
         for row in rows:
             print(f"{row['backend']:<26}{row['workers']:>8}{row['startup_s']:>11.2f}{row['first_call_s']:>12.3f}"
-                  f"{row['compile_s']:>11.3f}{row['warm_s']:>10.4f}{row['fits_per_s']:>11.0f}{row['max_param_diff']:>10.1e}")
+                  f"{row['compile_s']:>11.3f}{row['warm_s']:>10.4f}{row['warm_median_s']:>10.4f}"
+                  f"{row['fits_per_s']:>11.0f}{row['max_param_diff']:>10.1e}")
         for row in rows:
             if "compile_first_cache" in row:
                 print(f"{row['backend']}: compile-first {row['compile_first_s']:.3f} s ({row['compile_first_cache']}); "

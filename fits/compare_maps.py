@@ -149,8 +149,8 @@ def summary_tables(results):
             if len(sel) == 0:
                 continue
             best = sel.loc[sel.groupby("map").rms_pct.idxmin()]
-            for fam, n in best.family.value_counts().items():
-                wins.append({"protocol": p, "family": fam, "maps_won": int(n), "of_maps": int(sel.map.nunique())})
+            for fam, n in best["family"].value_counts().items():
+                wins.append({"protocol": p, "family": fam, "maps_won": int(n), "of_maps": int(sel["map"].nunique())})
     return summary, pd.DataFrame(wins, columns=["protocol", "family", "maps_won", "of_maps"]), metrics, sanity
 
 

@@ -486,6 +486,7 @@ class ActuatorFit:
     data: Dataset
     fit: object
     timings: dict
+    start: dict  # the starting values the fit used (physical units)
 
     def to_dict(self) -> dict:
         out = {
@@ -587,7 +588,7 @@ def identify(series=None, *, dahl: bool = False, params0: dict | None = None, fi
         n_residuals=int(np.asarray(data.mask).sum()), n_params=len(free_names) + p_tank0.size,
         free_names=free_names, covariance=np.asarray(cov.covariance) if rank_ok else None, dahl=dahl,
         p_tank0_kPa=[float(v) for v in p_tank0], info=info, data=data, fit=res,
-        timings=dict(getattr(res, "timings", {}) or {}),
+        timings=dict(getattr(res, "timings", {}) or {}), start={k: float(p0[k]) for k in names},
     )
 
 
@@ -699,7 +700,12 @@ def hysteresis_test(fit_without: ActuatorFit, *, alpha: float = 1e-3, min_delta_
     out = HysteresisTest(needed, float(F), float(p_one), int(dof), float(fc_hat), float(fc_std), float(d_aic),
                          alpha, dahl_xs_mm, fit_without)
     if refit and needed:
-        start = {**fit_without.params, "dahl_fc": max(fc_hat, 0.5), "dahl_xs": dahl_xs_mm, "dahl_alpha": 1.0}
+        # start from the frictionless fit, except the tank parameters: the frictionless model bends them
+        # to absorb the hysteresis, and a wrong pump-switching pattern is a local minimum that the Dahl
+        # fit would not leave, so they restart from the fit's data-driven starting values
+        tank = ("leak_amb_act", "leak_act_tank", "leak_amb_tank", "pump_flow")
+        start = {**fit_without.params, **{k: fit_without.start[k] for k in tank},
+                 "dahl_fc": max(fc_hat, 0.5), "dahl_xs": dahl_xs_mm, "dahl_alpha": 1.0}
         fit_with = identify(params0=start, dahl=True, fixed=("dahl_alpha",), consts=consts, options=options,
                             max_steps=max_steps, dataset=(data, fit_without.info))
         out.fit_with = fit_with

@@ -36,7 +36,34 @@ def register(subparsers) -> None:
     q.add_argument("--max-steps", type=int, default=80, help="Levenberg-Marquardt iteration limit")
     q.add_argument("--no-hysteresis-test", action="store_true", help="skip the Dahl hysteresis test")
     q.add_argument("--no-figures", action="store_true", help="do not write figures")
+    q.add_argument("--constants", metavar="FILE.json", default=None,
+                   help="JSON object overriding the actuator constants (geometry, mass, stroke, pump "
+                        "thresholds: the fields of jturbo.actuator.wastegate.ActuatorConstants); default: "
+                        "the reference actuator")
     q.set_defaults(handler=run_identify)
+
+
+def load_constants(path):
+    """:class:`ActuatorConstants` with the fields of the JSON object in ``path`` replaced."""
+    from jturbo.actuator.reference import REFERENCE_CONSTANTS
+    from jturbo.errors import JturboError
+
+    if path is None:
+        return REFERENCE_CONSTANTS
+    try:
+        d = json.loads(Path(path).read_text())
+    except json.JSONDecodeError as e:
+        raise JturboError(f"{path}: line {e.lineno}: not valid JSON ({e.msg})") from None
+    if not isinstance(d, dict):
+        raise JturboError(f"{path}: expected a JSON object of constant names and values")
+    fields = REFERENCE_CONSTANTS._fields
+    unknown = [k for k in d if k not in fields]
+    if unknown:
+        raise JturboError(f"{path}: unknown constant(s) {', '.join(unknown)} (expected some of {', '.join(fields)})")
+    bad = [k for k, v in d.items() if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0]
+    if bad:
+        raise JturboError(f"{path}: constant(s) {', '.join(bad)} must be positive numbers")
+    return REFERENCE_CONSTANTS._replace(**{k: float(v) for k, v in d.items()})
 
 
 def _outputs(out: Path, stems, figures: bool):
@@ -61,14 +88,15 @@ def run_identify(args) -> int:
         for f in _outputs(out, stems, figures):
             if f.exists():
                 raise OutputExistsError(f)
+    consts = load_constants(args.constants)
     series = [read_actuator_experiment(p).with_meta(path=str(p)) for p in paths]
     out.mkdir(parents=True, exist_ok=True)
 
-    fit = identify(series, output_step_s=args.output_step, max_steps=args.max_steps)
+    fit = identify(series, output_step_s=args.output_step, max_steps=args.max_steps, consts=consts)
     final = fit
     hyst = None
     if not args.no_hysteresis_test:
-        hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps)
+        hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps, consts=consts)
         if hyst.needed and hyst.fit_with is not None:
             final = hyst.fit_with
     summary = {
@@ -81,6 +109,7 @@ def run_identify(args) -> int:
     report = {
         **summary,
         "files": [str(p) for p in paths],
+        "constants": consts._asdict(),
         "synthetic_inputs": [bool(s.is_synthetic) for s in series],
         "fit": final.to_dict(),
         "fit_without_dahl": fit.to_dict(),
@@ -89,13 +118,12 @@ def run_identify(args) -> int:
     atomic_write_text(out / OUT_JSON, json.dumps(report, indent=2) + "\n", overwrite=args.force)
     if figures:
         from jturbo.actuator.plot import plot_static_maps, plot_validation
-        from jturbo.actuator.reference import REFERENCE_CONSTANTS
         from jturbo.plot import save_figure
 
-        save_figure(plot_static_maps(final.params, REFERENCE_CONSTANTS, synthetic=any(s.is_synthetic for s in series)),
+        save_figure(plot_static_maps(final.params, consts, synthetic=any(s.is_synthetic for s in series)),
                     out / "static_maps.png", overwrite=args.force)
         for s, stem, pt0 in zip(series, stems, final.p_tank0_kPa):
-            sim = predict_series(final.params, s, p_tank0_kPa=pt0, dahl=final.dahl)
+            sim = predict_series(final.params, s, p_tank0_kPa=pt0, dahl=final.dahl, consts=consts)
             save_figure(plot_validation(s, sim), out / f"validation_{stem}.png", overwrite=args.force)
     if args.json:
         print(json.dumps(summary))

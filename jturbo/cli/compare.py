@@ -88,7 +88,8 @@ def register(subparsers) -> None:
                    help="protocols to run (default: all)")
     p.add_argument("--direction", choices=("auto", "I", "II"), default="auto",
                    help="fit direction (default auto: Model II where a family has it, else Model I)")
-    p.add_argument("--out", required=True, metavar="DIR", help="new folder to write the results into")
+    # required, checked in run() (so that the parser alone can be built and inspected without it)
+    p.add_argument("--out", default=None, metavar="DIR", help="new folder to write the results into (required)")
     p.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
     p.add_argument("--json", action="store_true", help="print the metrics and sanity tables as one JSON object")
     p.add_argument("--no-figures", action="store_true", help="write the tables and report without figures")
@@ -129,6 +130,8 @@ def run(args) -> int:
 
     matplotlib.use("Agg")
     t0 = time.perf_counter()
+    if not args.out:
+        raise JturboError("compare: --out DIR is required (a new folder for the results)")
     out = Path(args.out)
     _check_out(out, args.force)
     cache = enable_compilation_cache()

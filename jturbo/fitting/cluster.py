@@ -59,7 +59,9 @@ def require_distributed():
     try:
         import distributed
     except ImportError as exc:
-        raise BackendUnavailableError(f"the 'dask' backend needs dask.distributed, which is not installed; {_INSTALL_HINT}") from exc
+        raise BackendUnavailableError(
+            f"the 'dask' backend needs dask.distributed, which is not installed; {_INSTALL_HINT}"
+        ) from exc
     return distributed
 
 
@@ -96,7 +98,8 @@ def connect(client=None):
     if hasattr(client, "scheduler_address"):
         return distributed.Client(client), True
     raise FitInputError(
-        f"client must be a scheduler address, a dask.distributed.Client or a cluster object, got {type(client).__name__}"
+        "client must be a scheduler address, a dask.distributed.Client or a cluster object, "
+        f"got {type(client).__name__}"
     )
 
 
@@ -107,7 +110,9 @@ def n_dask_workers(client, wait_s: float = 60.0) -> int:
         try:
             client.wait_for_workers(1, timeout=wait_s)
         except TimeoutError:
-            raise ShardError(f"the Dask cluster at {client.scheduler.address} has no workers after {wait_s} s") from None
+            raise ShardError(
+                f"the Dask cluster at {client.scheduler.address} has no workers after {wait_s} s"
+            ) from None
         n = len(client.nthreads())
     return n
 

@@ -115,9 +115,13 @@ class FitPool:
                     info = f.result(timeout=max(1.0, timeout_s - (time.perf_counter() - t0)))
                     infos[info["pid"]] = info
                 if time.perf_counter() - t0 > timeout_s:
-                    raise ShardError(f"only {len(infos)} of {self.n_workers} worker processes answered within {timeout_s} s")
+                    raise TimeoutError
         except BrokenProcessPool as exc:
             raise ShardError(f"the worker processes failed to start: {exc}") from exc
+        except TimeoutError:
+            raise ShardError(
+                f"only {len(infos)} of {self.n_workers} worker processes answered within {timeout_s} s"
+            ) from None
         self.startup_s = time.perf_counter() - t0
         return list(infos.values())
 

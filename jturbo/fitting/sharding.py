@@ -11,7 +11,7 @@ over the mesh axis (``NamedSharding(mesh, PartitionSpec("batch"))``) and the sha
   the kernel on its own block of lanes (its own work queue, its own loop), no communication;
 * ``partitioner="jit"``: ``jax.jit`` with those ``in_shardings``/``out_shardings``, left to the SPMD
   partitioner; the loop predicate becomes an all-reduce and the work queue's gathers over the
-  sharded batch axis become collectives (measured slower here; kept for experiments).
+  sharded batch axis become collectives (about 2x slower than shard_map for 3072 fits here).
 
 The batch is padded to a multiple of the device count with dummy problems (copies of the last
 problem, dropped from the result; see :mod:`jturbo.fitting.shards`). Lanes do not interact, so the
@@ -28,8 +28,9 @@ multi-device CPU mesh this module therefore
 
 * runs the solve sharded *without* the covariance stage (in batches the LM kernel's Cholesky is
   unrolled into plain arithmetic for up to ``UNROLL_MAX_N`` (currently 12) free parameters, so the
-  solve has no custom calls), then computes the covariance, rank, conditioning and singular check of every lane in a second, one-device vmapped
-  program (:func:`covariance_kernel`, the same formulas as the kernel's own covariance stage);
+  solve has no custom calls), then computes the covariance, rank, conditioning and singular check
+  of every lane in a second, one-device vmapped program (:func:`covariance_kernel`, the same
+  formulas as the kernel's own covariance stage);
 * refuses (:class:`ShardingUnsafeError`, before anything runs) a sharded solve whose compiled program
   still contains a custom call (more than ``UNROLL_MAX_N`` free parameters, ``linear_solver="qr"``, a residual that
   calls linear algebra or host callbacks); use ``backend="processes"`` for those.
@@ -213,7 +214,8 @@ class ShardedBatchSolver:
                 f"the sharded solve contains custom calls {calls}; running them concurrently on "
                 f"{self.n_devices} host CPU devices deadlocks in JAX {jax.__version__} (docs/scaling.md). "
                 "Use backend='processes' (or 'dask'), or keep the solve free of linear-algebra calls "
-                f"(at most {UNROLL_MAX_N} free parameters with the default linear solver, no jnp.linalg in the residual)."
+                f"(at most {UNROLL_MAX_N} free parameters with the default linear solver, no jnp.linalg in "
+                "the residual)."
             )
         return exe, dt, cached
 
@@ -261,7 +263,8 @@ class ShardedBatchSolver:
         timings.update({
             "compile_s": compile_s, "run_s": run_s, "cache_hit": hit, "fits_per_s": B / run_s, "backend": "sharded",
             "n_devices": self.n_devices, "devices_used": used, "padded_batch": size, "partitioner": self.partitioner,
-            "covariance_stage": "one device" if self.split_covariance else ("sharded" if self.solver.spec.covariance else "off"),
+            "covariance_stage": ("one device" if self.split_covariance
+                                 else "sharded" if self.solver.spec.covariance else "off"),
             "wall_s": t2 - t0,
         })
         return self.solver.finish(raw, timings)

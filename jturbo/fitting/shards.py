@@ -25,7 +25,7 @@ import pickle
 import sys
 import time
 import types
-from typing import Any, Callable
+from typing import Callable
 
 import jax
 import numpy as np
@@ -33,7 +33,7 @@ import numpy as np
 from jturbo.errors import JturboError
 from jturbo.fitting.batch import BatchSolver
 from jturbo.fitting.kernel import _shape_key, run
-from jturbo.fitting.problem import FitInputError, _is_numeric_leaf, as_float_tree
+from jturbo.fitting.problem import FitInputError, _is_numeric_leaf
 
 
 class BackendUnavailableError(JturboError, ImportError):
@@ -64,9 +64,14 @@ def split_kwargs(lsq_kwargs: dict) -> tuple[dict, dict, bool]:
     return solver_kw, tol_kw, throw
 
 
+def float_numpy(tree):
+    """Numeric leaves -> float64 numpy arrays (picklable, no device transfer); other leaves untouched."""
+    return jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64) if _is_numeric_leaf(x) else x, tree)
+
+
 def template_of(params0_batched):
     """One problem's params pytree (lane 0) from a batched one (every numeric leaf has axis 0)."""
-    tree = as_float_tree(params0_batched)
+    tree = float_numpy(params0_batched)
     num = [x for x in jax.tree_util.tree_leaves(tree) if _is_numeric_leaf(x)]
     if not num or any(np.ndim(x) == 0 for x in num):
         raise FitInputError("params0_batched: every numeric leaf needs a leading batch axis")
@@ -317,7 +322,7 @@ def make_jobs(residual, args: tuple, solver: BatchSolver, n_shards: int, solver_
     B = int(np.shape(p0)[0])
     bounds = shard_bounds(B, n_shards)
     size = bounds[0][1] - bounds[0][0]
-    p0_np = to_numpy(as_float_tree(params0_batched))
+    p0_np = float_numpy(params0_batched)
     data_np, w_np = to_numpy(data), (None if w is None else np.asarray(w))
     jobs = []
     for start, stop in bounds:
@@ -346,7 +351,8 @@ def _slice_pad_params(p0_np, start, stop, size):
 
 def job_shape_key(solver: BatchSolver, job: dict):
     """Hashable key of the compiled solve a job needs (solver spec and shard shapes)."""
-    shapes = _shape_key((to_numpy(job["params0"]), job["data"], job["weights"]))
+    numeric = [np.asarray(x) for x in jax.tree_util.tree_leaves(job["params0"]) if _is_numeric_leaf(x)]
+    shapes = _shape_key((numeric, job["data"], job["weights"]))
     return (solver.spec.key, solver.in_axes, shapes)
 
 

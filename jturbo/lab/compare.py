@@ -31,7 +31,8 @@ Sanity scores. The numeric checks of spec 08 §8.3 come from :mod:`jturbo.lab.sa
 provides them (``sanity_scores``); the lab adds its own ``grid_finite`` (count of non-finite
 predictions of pressure ratio/flow/efficiency on the physics grid; passed when 0) where that module
 gives no rows (turbine maps) or raised. A failed ``non_finite``/``grid_finite`` check is a failure of
-the family (listed in :attr:`Comparison.failures`, ranked last), as is a sanity function that raised.
+the family (listed in :attr:`Comparison.failures`, ranked last); a sanity function that raised gets a
+failed ``sanity`` row with its message, and the lab's ``grid_finite`` is computed instead.
 
 Ranking (:meth:`Comparison.ranking`): families whose fits or predictions failed come last; the others
 are ordered by the mean, over the extrapolation protocols (``drop_lowest``, ``drop_two_lowest``,
@@ -77,6 +78,7 @@ class FamilyEntry:
     name: str
     family: object | None
     error: str | None = None
+    by_name: bool = False  # built from the registry by name (so a worker process can build it too)
 
 
 def registered_families(kind: str) -> list[str]:
@@ -118,9 +120,9 @@ def resolve_families(kind: str, spec="all") -> list[FamilyEntry]:
             if name not in known:
                 raise CompareError(f"unknown {kind} family '{name}' (registered: {', '.join(known) or 'none'})")
             try:
-                entry = FamilyEntry(name, registry_for(kind).get_family(name))
+                entry = FamilyEntry(name, registry_for(kind).get_family(name), by_name=True)
             except Exception as e:  # a broken family module must not stop the comparison
-                entry = FamilyEntry(name, None, f"could not build the family: {type(e).__name__}: {e}")
+                entry = FamilyEntry(name, None, f"could not build the family: {type(e).__name__}: {e}", True)
         if name in seen:
             continue
         seen.add(name)
@@ -147,7 +149,6 @@ class FoldFit:
     fit: object | None
     error: str | None = None
     seconds: float = float("nan")
-    warnings: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -417,8 +418,9 @@ def _judge_protocol(run: FamilyRun, m: AbstractMap, protocol: str, plan: Plan, n
         rows.append(_row(run.name, protocol, o, "ok", "", judge.summarize(e), converged, len(folds)))
 
 
-#: sanity checks whose failure means non-finite output: reported as failures, like a failed fit
-LOUD_CHECKS = ("fit", "physics", "non_finite", "grid_finite", "sanity")
+#: sanity checks whose failure means a failed fit or non-finite output: reported as failures of the
+#: family (a sanity function that raised is reported in its own row, with the lab's ``grid_finite``)
+LOUD_CHECKS = ("fit", "non_finite", "grid_finite")
 
 
 def _sanity(run: FamilyRun, m: AbstractMap, plan: Plan | None, sanity_fn, grids: dict) -> list[dict]:
@@ -433,7 +435,7 @@ def _sanity(run: FamilyRun, m: AbstractMap, plan: Plan | None, sanity_fn, grids:
     if plan is None:
         return []
     if not plan.applicable:
-        return [row("physics", np.nan, False, f"not applicable: {plan.reason}")]
+        return [row("physics", np.nan, None, f"not applicable: {plan.reason}")]
     if run.error is not None:
         return [row("fit", np.nan, False, run.error)]
     ff = run.folds["physics"][0]

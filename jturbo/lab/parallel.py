@@ -110,7 +110,7 @@ def compare_parallel(m, families="all", protocols="all", *, executor: ProcessPoo
     protocols = resolve_protocols(protocols)  # bad names fail here, before any work
     entries = resolve_families(m.kind, families)
     # registry families travel by name (the worker builds them); others as objects
-    items = [e.name if isinstance(families, str) else e.family for e in entries]
+    items = [e.name if e.by_name else e.family for e in entries]
     futures = [executor.submit(_compare_one, m, item, protocols, options) for item in items]
     done = []
     with tqdm(total=len(futures), desc="compare", unit="family", file=sys.stderr, disable=not progress,

@@ -123,8 +123,9 @@ def _ranking_section(c: Comparison) -> str:
 def _failures_section(c: Comparison) -> str:
     lines = ["## Failures", ""]
     if not c.failures:
-        return "\n".join(lines + ["None: every fit converged to finite parameters and every prediction on the "
-                                  "judged points and on the physics grid is finite.", ""])
+        return "\n".join(lines + ["None: no fit raised or ended with NaN/inf parameters, and every prediction on "
+                                  "the judged points and on the physics grid is finite (convergence per fit: "
+                                  "`converged` in metrics.csv).", ""])
     lines.append("**The following failed** (a NaN/inf prediction or a fit that raised counts as a failure):")
     lines.append("")
     for f in c.failures:
@@ -136,8 +137,12 @@ def _protocols_section(c: Comparison) -> str:
     rows = []
     for p, pl in c.plans.items():
         held = sorted({i for s in pl.splits for i in s.held_out})
+        from jturbo.plot import speed_label
+
+        speeds = c.map.line_speeds
         rows.append({"protocol": p, "applicable": pl.applicable, "fits": len(pl.splits),
-                     "judged lines": ", ".join(str(i) for i in held) if held and p != "loso" else
+                     "judged lines": ", ".join(f"{i} ({speed_label(speeds[i], c.map.meta.speed_unit)})"
+                                               for i in held) if held and p != "loso" else
                      ("each in turn" if p == "loso" and pl.applicable else "all" if p == "in_map" else
                       "grid" if p == "physics" else "–"),
                      "what it measures": DESCRIPTIONS[p] if pl.applicable else f"not applicable: {pl.reason}"})

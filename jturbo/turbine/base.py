@@ -194,7 +194,7 @@ def _vmapped_zero(family: AbstractTurbineFamily):
 
 
 @jax.jit
-def _uc(scales, speed, ratio):
+def _uc(params, scales, speed, ratio, vane):
     return sc.blade_speed_ratio(scales, speed, ratio)
 
 
@@ -286,7 +286,7 @@ class TurbineFit:
     def predict_blade_speed_ratio(self, speed, expansion_ratio) -> np.ndarray:
         """U/C of spec (2.45) with this fit's scales."""
         speed, ratio = np.broadcast_arrays(np.asarray(speed, float), np.asarray(expansion_ratio, float))
-        return np.asarray(_uc(self.scales, jnp.asarray(speed), jnp.asarray(ratio)))
+        return self._call(_uc, speed, ratio, np.zeros(speed.shape))
 
     def zero_flow_ratio(self, speed, vane=None) -> np.ndarray:
         """beta_0 at map speed(s): the expansion ratio where the predicted flow vanishes."""

@@ -129,6 +129,8 @@ class TurbineMLP(AbstractTurbineFamily):
     Options: ``hidden`` neurons, ``n_starts`` (multistart, one vmapped batch), ``seed``,
     ``penalty_weight`` (0 switches the physics penalties off: Moraal's plain network), ``rtol`` (relative
     cost decrease that ends a start; networks rarely reach the engine's default 1e-10 within ``max_steps``).
+    The base options ``low_ratio_cutoff`` / ``low_ratio_weight`` apply (to the efficiency residuals);
+    ``vane_model``, ``vane_degree`` and ``min_curvature`` belong to the U/C efficiency model and do not.
     """
 
     name = "mlp_turbine"

@@ -76,7 +76,7 @@ def test_residuals_are_at_the_noise_level(fit):
     assert 0.7 < fit.rss / fit.n_residuals < 1.4
 
 
-def test_forward_mode_gradients_match_finite_differences(fit):
+def test_forward_mode_gradients_match_finite_differences(fit, experiments):
     """Jacobian columns (jacfwd through diffrax) against central differences of the same solve.
 
     The adaptive step sequence changes with the parameters, which puts an O(rtol) noise floor on the
@@ -101,9 +101,17 @@ def test_forward_mode_gradients_match_finite_differences(fit):
         h = rel * abs(float(theta[i]))
         err = check(i, lambda s: (theta.at[i].add(s * h), pt))
         assert err < tol, (name, err)
-    h = 0.05  # kPa, initial tank pressure of the first experiment
-    err = check(len(I.ALL_PARAMS), lambda s: (theta, pt.at[0].add(s * h)))
-    assert err < 5e-3, ("p_tank0", err)
+    # initial tank pressure of an experiment in which the pump does not switch (across a switch the
+    # residual is so curved in the tank pressure - the switching time moves - that central differences
+    # are truncation-dominated: 3 % error at h = 5 Pa, 20 % at 50 Pa, while the pump-flow column, which
+    # moves no switching time much, agrees to 3e-5)
+    quiet = [k for k, ts in enumerate(experiments)
+             if np.ptp(I.pump_state_from_tank(ts.time_s, np.asarray(ts["p_tank_Pa"]) / 1e3)[0]) == 0]
+    assert quiet
+    k = quiet[0]
+    h = 0.05  # kPa
+    err = check(len(I.ALL_PARAMS) + k, lambda s: (theta, pt.at[k].add(s * h)))
+    assert err < 5e-3, ("p_tank0", k, err)
 
 
 def test_no_hysteresis_in_reference_data(fit):
@@ -154,3 +162,15 @@ def test_cli_reports_bad_input(tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err
     assert "bad.csv" in err and "line 3" in err and "p_tank_Pa" in err
+
+
+def test_cli_rejects_bad_constants(experiments, tmp_path, capsys):
+    data = tmp_path / "a.csv"
+    write_timeseries(experiments[0], data)
+    c = tmp_path / "c.json"
+    c.write_text('{"membrane_area_m2": 0.003, "spring_rate": 5}')
+    assert main(["actuator", "identify", str(data), "--out", str(tmp_path / "o"), "--constants", str(c)]) == 2
+    assert "unknown constant(s) spring_rate" in capsys.readouterr().err
+    c.write_text('{"membrane_area_m2": -1}')
+    assert main(["actuator", "identify", str(data), "--out", str(tmp_path / "o"), "--constants", str(c)]) == 2
+    assert "must be positive" in capsys.readouterr().err

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 import json
 import subprocess
 import sys
@@ -21,12 +23,21 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 BAD = "# kind: compressor\nspeed_corr_rpm,mass_flow_corr_kg_s,pressure_ratio\n1,0.1,1.2\n1,0.2,oops\n"
 
 
+def _leaf_parsers(parser, path=()):
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield path, parser
+        return
+    for name, sub in subs[0].choices.items():
+        yield from _leaf_parsers(sub, path + (name,))
+
+
 def test_every_listed_command_registers_a_handler():
     parser = build_parser()
-    for name in _COMMANDS:
-        args = parser.parse_args([name, "--out", "x", "--to", "sae"] if name == "convert" else
-                                 [name, "--out", "x.png"] if name == "plot" else [name])
-        assert callable(args.handler)
+    leaves = list(_leaf_parsers(parser))
+    assert {path[0] for path, _ in leaves} == set(_COMMANDS)
+    for path, sub in leaves:
+        assert callable(sub.get_default("handler")), f"'jturbo {' '.join(path)}' sets no handler"
 
 
 def test_info_default_sample_table(capsys):

@@ -120,6 +120,11 @@ def test_force_replaces_the_folder_atomically(full, tmp_path):
     assert "ranking on" in stdout and "| 1 | canova |" in stdout
 
 
+def test_out_is_required(capsys):
+    code, stdout, stderr = run_cli(["compare", str(GT35V)])
+    assert code == 2 and "--out DIR is required" in stderr and stdout == ""
+
+
 def test_bad_family_and_protocol_names_exit_2(tmp_path):
     code, _, err = run_cli(["compare", str(GT35V), "--out", str(tmp_path / "x"), "--families", "nope"])
     assert code == 2 and "unknown compressor family 'nope'" in err
@@ -159,7 +164,7 @@ def test_compare_maps_summarises_several_maps(full, tmp_path):
     import pandas as pd
 
     summary = pd.read_csv(out / "summary.csv")
-    assert set(summary.map) == {"gt35v_compressor", "eckardt_impeller_O_pressure_ratio"}
+    assert set(summary["map"]) == {"gt35v_compressor", "eckardt_impeller_O_pressure_ratio"}
     assert set(summary.family) == {"canova", "mueller"}
     wins = pd.read_csv(out / "wins.csv")
     assert set(wins.protocol) == {"in_map", "drop_lowest"}
@@ -167,6 +172,6 @@ def test_compare_maps_summarises_several_maps(full, tmp_path):
     text = (out / "summary.md").read_text()
     assert "## Winner per map" in text and "not_a_map" in text and "could not be compared" in text
     metrics = pd.read_csv(out / "metrics.csv")
-    assert set(metrics.map) == {"gt35v_compressor", "eckardt_impeller_O_pressure_ratio"}
+    assert set(metrics["map"]) == {"gt35v_compressor", "eckardt_impeller_O_pressure_ratio"}
     # refuses to overwrite
     assert mod.main([str(GT35V), "--out", str(out)]) == 2

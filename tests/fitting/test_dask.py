@@ -73,7 +73,8 @@ def test_cluster_object_and_address(dask_fit, cluster, cache_dir):
     """New clients on the same workers: the compiled solve is reused from memory, same numbers."""
     r, p0, data, kw, _ = dask_fit
     for target in (cluster, cluster.scheduler_address):
-        r2 = fit_batch_distributed(rational_residual, p0, data, backend="dask", client=target, cache_dir=cache_dir, **kw)
+        r2 = fit_batch_distributed(rational_residual, p0, data, backend="dask", client=target,
+                                   cache_dir=cache_dir, **kw)
         assert [s["persistent_cache"] for s in r2.timings["shards"]] == ["memory", "memory"]
         np.testing.assert_array_equal(np.asarray(r2.cost), np.asarray(r.cost))
         for k in r.params:

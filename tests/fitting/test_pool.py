@@ -7,6 +7,8 @@ cache directory compiles nothing, and the residual contract is enforced with cle
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -50,6 +52,10 @@ def test_identical_to_fit_batch(first_fit):
         np.testing.assert_allclose(r.params[k], truth[k], rtol=1e-8)
     assert r.timings["backend"] == "processes" and r.timings["n_shards"] == 2
     assert [s["n"] for s in r.timings["shards"]] == [2, 1]      # 3 problems: shards of 2, last padded
+    # the merged result is an ordinary batched FitResult: indexable and serialisable
+    one = r[2]
+    assert one.cost == pytest.approx(float(ref.cost[2]), rel=0, abs=1e-12)
+    assert json.loads(r.to_json())["timings"]["shards"][1]["n"] == 1
 
 
 def test_workers_after_the_first_do_not_recompile(first_fit, pool, cache_dir):

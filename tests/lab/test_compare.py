@@ -263,3 +263,14 @@ def test_figures_have_content(comparison, tmp_path):
         img = imread(p)
         colours = np.unique((img[..., :3] * 255).astype(np.uint8).reshape(-1, 3), axis=0)
         assert len(colours) > 200, (p, len(colours))
+
+
+def test_parallel_comparison_equals_the_single_process_one(synth, comparison):
+    """One family per spawned worker (jturbo.lab.parallel): same rows, same numbers, same order."""
+    c2 = compare(synth, families=[Quadratic(), BROKEN], workers=2)
+    ref = comparison.metrics[comparison.metrics.family.isin(["quadratic_test", "broken_test"])].reset_index(drop=True)
+    assert list(c2.families) == ["quadratic_test", "broken_test"]
+    assert list(c2.metrics.family) == list(ref.family) and list(c2.metrics.status) == list(ref.status)
+    assert c2.metrics.rms_pct.to_numpy() == pytest.approx(ref.rms_pct.to_numpy(), rel=1e-9, abs=1e-12, nan_ok=True)
+    assert [f["family"] for f in c2.failures] == ["broken_test"] * len(c2.failures) and c2.failures
+    assert set(c2.curves) == {"quadratic_test", "broken_test"}

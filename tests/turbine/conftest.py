@@ -50,3 +50,22 @@ def canova_synthetic_noisy(synthetic_noisy):
 @pytest.fixture(scope="session")
 def mlp_synthetic(synthetic_noisy):
     return get_family("mlp_turbine", n_starts=3).fit(synthetic_noisy[0])
+
+
+@pytest.fixture(scope="session")
+def nozzle_vgt(synthetic_exact):
+    """Moraal's VGT nozzle at known parameters on the SYNTHETIC VGT layout: (map, true params, generator, fit)."""
+    import numpy as np
+
+    from jturbo.maps import TurbineMap
+    from jturbo.turbine import TurbineFit, scales_for
+
+    m0 = synthetic_exact[0]
+    fam = get_family("vgt_nozzle")
+    true = {"flow": {"A": np.array([0.35, 0.9, -0.2]), "g": np.array([0.12, -0.06, -0.03])},
+            "eff": {"a": np.zeros((4, 6))}}
+    gen = TurbineFit(fam, true, scales_for(m0)[0])
+    q = gen.predict_mass_flow(m0.speed, m0.expansion_ratio, m0.vane_position)
+    m = TurbineMap(speed=m0.speed, mass_flow=q, expansion_ratio=m0.expansion_ratio, efficiency=m0.efficiency,
+                   vane_position=m0.vane_position, meta=m0.meta)
+    return m, true, gen, fam.fit(m)

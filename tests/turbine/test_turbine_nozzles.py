@@ -44,14 +44,9 @@ def test_jk_is_fixed_geometry_only(synthetic_noisy):
         get_family("jk_effective_area").fit(synthetic_noisy[0])
 
 
-def test_vgt_nozzle_recovers_g_quadratic_in_vane_position(synthetic_exact):
+def test_vgt_nozzle_recovers_g_quadratic_in_vane_position(nozzle_vgt):
     """Moraal's modified nozzle on the SYNTHETIC VGT layout: A(xi) and g(xi) quadratic, zero flow at Pi = 1 - g."""
-    m0 = synthetic_exact[0]
-    fam = get_family("vgt_nozzle")
-    true = {"flow": {"A": np.array([0.35, 0.9, -0.2]), "g": np.array([0.12, -0.06, -0.03])},
-            "eff": {"a": np.zeros((4, 6))}}
-    m, gen = _regenerate(m0, fam, true)
-    fit = fam.fit(m)
+    m, true, gen, fit = nozzle_vgt
     assert fit.converged
     np.testing.assert_allclose(fit.params["flow"]["g"], true["flow"]["g"], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(fit.params["flow"]["A"] * fit.scales.flow_ref, true["flow"]["A"] * gen.scales.flow_ref,
@@ -62,3 +57,16 @@ def test_vgt_nozzle_recovers_g_quadratic_in_vane_position(synthetic_exact):
         assert float(fit.zero_flow_ratio(1e5, xi)[0]) == pytest.approx(beta_0, rel=1e-6)
         assert abs(float(fit.predict_mass_flow(1e5, beta_0, xi))) < 1e-9
         assert float(fit.predict_mass_flow(1e5, beta_0 + 0.05, xi)) > 0 > float(fit.predict_mass_flow(1e5, beta_0 - 0.05, xi))
+
+
+def test_vgt_nozzle_centrifugal_option_adds_the_speed_shift(turbotools):
+    """centrifugal=True: the zero-flow ratio becomes beta_0(N) / (1 - g), rising with speed as (2.52)."""
+    fit = get_family("vgt_nozzle", centrifugal=True).fit(turbotools)
+    assert fit.converged and fit.errors(turbotools)["flow"]["rms_pct"] <= 2.0
+    b0 = fit.zero_flow_ratio(np.array([0.0, 3e4, 6e4]))
+    c, g = float(fit.params["flow"]["c"]), float(fit.params["flow"]["g"][0])
+    from jturbo.turbine import scales as sc
+
+    expected = np.asarray(sc.zero_flow_ratio(fit.scales, np.array([0.0, 3e4, 6e4]), c)) / (1.0 - g)
+    np.testing.assert_allclose(b0, expected, rtol=1e-12)
+    assert b0[0] == pytest.approx(1.0 / (1.0 - g)) and b0[0] < b0[1] < b0[2]

@@ -17,11 +17,6 @@ def jk_turbotools(turbotools):
     return get_family("jk_effective_area").fit(turbotools)
 
 
-@pytest.fixture(scope="module")
-def nozzle_turbotools(turbotools):
-    return get_family("vgt_nozzle", centrifugal=True).fit(turbotools)
-
-
 def test_registry_lists_the_five_families():
     assert family_names() == ["canova_turbine", "canova_turbine_staged", "jk_effective_area", "vgt_nozzle",
                               "mlp_turbine"]
@@ -29,9 +24,10 @@ def test_registry_lists_the_five_families():
         get_family("no_such_family")
 
 
-def test_turbotools_acceptance(turbotools, canova_turbotools, jk_turbotools, nozzle_turbotools):
-    """Flow RMS <= 2 % for the orifice families, efficiency RMS <= 1.5 points for the U/C model."""
-    for fit in (canova_turbotools, jk_turbotools, nozzle_turbotools):
+def test_turbotools_acceptance(turbotools, canova_turbotools, jk_turbotools):
+    """Flow RMS <= 2 % for the orifice families, efficiency RMS <= 1.5 points for the U/C model (the VGT
+    nozzle with its centrifugal option: tests/turbine/test_turbine_nozzles.py)."""
+    for fit in (canova_turbotools, jk_turbotools):
         assert isinstance(fit, TurbineFit) and fit.converged, fit.notes
         err = fit.errors(turbotools)
         assert err["flow"]["rms_pct"] <= 2.0, (fit.family.name, err)
@@ -48,13 +44,6 @@ def test_turbotools_through_the_api_and_the_rejected_vgt_use(turbotools, canova_
     assert metrics["mass_flow"]["rms_pct"] == pytest.approx(canova_turbotools.errors(turbotools)["flow"]["rms_pct"])
     with pytest.raises(FamilyError, match="Model I only"):
         get_family("canova_turbine").fit(turbotools, "II")
-
-
-def test_moraal_nozzle_without_speed_dependence_is_worse_on_a_fixed_map(turbotools, nozzle_turbotools):
-    """Moraal's speed-independent VGT nozzle cannot follow the speed shift of this map's zero-flow ratio."""
-    plain = get_family("vgt_nozzle").fit(turbotools)
-    assert plain.converged
-    assert plain.errors(turbotools)["flow"]["rms_pct"] > 1.5 * nozzle_turbotools.errors(turbotools)["flow"]["rms_pct"]
 
 
 @pytest.mark.parametrize("path", NPSS_TURBINES, ids=lambda p: p.stem)

@@ -30,14 +30,14 @@ def test_canova_families_pass_every_check(request, which, turbotools, synthetic_
         assert s["frac_nonmonotone_vane"] == 0.0
 
 
-def test_the_checks_discriminate(turbotools):
+def test_the_checks_discriminate(turbotools, nozzle_vgt):
     """The scores fail where a family's physics does: J&K's area grows linearly with beta (no choke
-    saturation); Moraal's speed-independent nozzle puts the zero-flow ratio far from 1 at 10 % speed."""
+    saturation); Moraal's speed-independent nozzle keeps its zero-flow ratio 1/(1 - g) > 1 at 10 % speed."""
     jk = turbine_sanity(get_family("jk_effective_area").fit(turbotools), turbotools)
     assert "choke_saturation" in failed_checks(jk)
     assert jk["scores"]["choke_slope"] > THRESHOLDS["choke_slope"]
-    m = turbotools
-    noz = turbine_sanity(get_family("vgt_nozzle").fit(m), m)
+    m, _, _, fit = nozzle_vgt
+    noz = turbine_sanity(fit, m)
     assert "beta0_low_speed" in failed_checks(noz)
     assert noz["scores"]["beta0_low_speed"] > 2 * THRESHOLDS["beta0_low_speed"]
 
