@@ -8,22 +8,16 @@ import pytest
 
 import jturbo  # noqa: F401  (float64 on)
 
-REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-SHARED_DATA = SHARED / "data"
-CANONICAL = SHARED_DATA / "maps" / "canonical"
-CANONICAL_MAPS = sorted(CANONICAL.glob("*.csv"))
-
-
-def kind_of(path: Path) -> str:
-    for line in path.read_text().splitlines():
-        if line.startswith("# kind:"):
-            return line.split(":", 1)[1].strip()
-    raise ValueError(f"{path} has no kind line")
-
-
-COMPRESSOR_MAPS = [p for p in CANONICAL_MAPS if kind_of(p) == "compressor"]
-TURBINE_MAPS = [p for p in CANONICAL_MAPS if kind_of(p) == "turbine"]
+from testpaths import (  # noqa: F401  (re-exported for fixtures)
+    CANONICAL,
+    CANONICAL_MAPS,
+    COMPRESSOR_MAPS,
+    REPO,
+    SHARED,
+    SHARED_DATA,
+    TURBINE_MAPS,
+    kind_of,
+)
 
 
 @pytest.fixture(scope="session")

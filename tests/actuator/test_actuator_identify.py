@@ -80,37 +80,36 @@ def test_forward_mode_gradients_match_finite_differences(fit, experiments):
     """Jacobian columns (jacfwd through diffrax) against central differences of the same solve.
 
     The adaptive step sequence changes with the parameters, which puts an O(rtol) noise floor on the
-    differences (measured: the error falls like 1/h until truncation takes over); h is 1 % of the value
-    (0.3 % for the weakly acting leak, whose noise floor is highest), where the agreement is ~1e-3.
+    differences (measured: the error falls like 1/h until truncation takes over); h is 1 % of the value,
+    where the agreement is ~1e-3. Parameters that move the pump switching times (leaks, initial tank
+    pressure) make the residual strongly curved across a switch, where central differences are
+    truncation-dominated (3 % error at h = 5 Pa of initial tank pressure, 20 % at 50 Pa); they are
+    checked on an experiment without a pump switch. The pump-flow column agrees to ~3e-5 everywhere.
     """
     f = I.jacobian_function()
     theta = I.theta_vector(fit.params)
     pt = jnp.asarray(fit.p_tank0_kPa)
     _, J = f(theta, pt, fit.data)
     J = np.asarray(J)
-
-    def check(col, bump):
-        rp, _ = f(*bump(+1), fit.data)
-        rm, _ = f(*bump(-1), fit.data)
-        fd = (np.asarray(rp) - np.asarray(rm)) / (2 * h)
-        return np.linalg.norm(fd - J[:, col]) / np.linalg.norm(J[:, col])
-
-    for name, rel, tol in (("cda_1", 1e-2, 5e-3), ("dp_reg", 1e-2, 5e-3), ("damping", 1e-2, 5e-3),
-                           ("pump_flow", 1e-2, 5e-3), ("leak_amb_tank", 3e-3, 1e-2)):
-        i = I.ALL_PARAMS.index(name)
-        h = rel * abs(float(theta[i]))
-        err = check(i, lambda s: (theta.at[i].add(s * h), pt))
-        assert err < tol, (name, err)
-    # initial tank pressure of an experiment in which the pump does not switch (across a switch the
-    # residual is so curved in the tank pressure - the switching time moves - that central differences
-    # are truncation-dominated: 3 % error at h = 5 Pa, 20 % at 50 Pa, while the pump-flow column, which
-    # moves no switching time much, agrees to 3e-5)
     quiet = [k for k, ts in enumerate(experiments)
              if np.ptp(I.pump_state_from_tank(ts.time_s, np.asarray(ts["p_tank_Pa"]) / 1e3)[0]) == 0]
     assert quiet
     k = quiet[0]
-    h = 0.05  # kPa
-    err = check(len(I.ALL_PARAMS) + k, lambda s: (theta, pt.at[k].add(s * h)))
+    m = J.shape[0] // len(experiments)
+    rows_k = slice(k * m, (k + 1) * m)
+
+    def check(col, bump, h, rows=slice(None)):
+        rp, _ = f(*bump(+h), fit.data)
+        rm, _ = f(*bump(-h), fit.data)
+        fd = ((np.asarray(rp) - np.asarray(rm)) / (2 * h))[rows]
+        return np.linalg.norm(fd - J[rows, col]) / np.linalg.norm(J[rows, col])
+
+    for name in ("cda_1", "dp_reg", "damping", "pump_flow", "leak_amb_tank"):
+        i = I.ALL_PARAMS.index(name)
+        rows = rows_k if name.startswith("leak") else slice(None)
+        err = check(i, lambda d: (theta.at[i].add(d), pt), 1e-2 * abs(float(theta[i])), rows)
+        assert err < 5e-3, (name, err)
+    err = check(len(I.ALL_PARAMS) + k, lambda d: (theta, pt.at[k].add(d)), 0.05)  # kPa
     assert err < 5e-3, ("p_tank0", k, err)
 
 

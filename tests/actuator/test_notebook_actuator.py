@@ -6,7 +6,7 @@ import re
 import time
 
 import nbformat
-from conftest import REPO
+from testpaths import REPO
 from nbclient import NotebookClient
 
 NOTEBOOK = REPO / "notebooks" / "wastegate_actuator.ipynb"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CANONICAL_MAPS, REPO
+from testpaths import CANONICAL_MAPS, REPO
 
 from jturbo.cli import _COMMANDS, build_parser, main
 from jturbo.data import sample_path

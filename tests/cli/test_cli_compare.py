@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CANONICAL, REPO
+from testpaths import CANONICAL, REPO
 
 from jturbo.cli import _COMMANDS, main
 from jturbo.compressor import family_names

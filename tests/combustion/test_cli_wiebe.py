@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import SHARED_DATA
+from testpaths import SHARED_DATA
 
 from jturbo.cli import _COMMANDS, main
 from jturbo.cli.wiebe import JSON_KEYS

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
+from testpaths import SHARED_DATA
 from scipy.integrate import solve_ivp
 
 from jturbo import thermo

@@ -6,7 +6,7 @@ import time
 
 import nbformat
 import pytest
-from conftest import REPO
+from testpaths import REPO
 from nbclient import NotebookClient
 
 NOTEBOOK = REPO / "notebooks" / "wiebe_identification.ipynb"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from conftest import SHARED_DATA
+from testpaths import SHARED_DATA
 
 from jturbo.combustion import heat_release as hr
 from jturbo.combustion import plot as cplot

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
+from testpaths import SHARED_DATA
 
 from jturbo.errors import TraceValidationError
 from jturbo.io.traces import parse_engine, parse_trace, read_engine, read_trace

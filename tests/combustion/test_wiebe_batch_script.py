@@ -7,7 +7,7 @@ import importlib.util
 
 import pandas as pd
 import pytest
-from conftest import REPO
+from testpaths import REPO
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
+from testpaths import SHARED_DATA
 
 from jturbo.combustion.fit import (fit_burned_fraction, fit_heat_release_rate,
                                    fit_pressure, fit_pressure_batch, synthetic_trace)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import nbformat
-from conftest import REPO
+from testpaths import REPO
 from nbclient import NotebookClient
 
 NOTEBOOK = REPO / "notebooks" / "compressor_families.ipynb"

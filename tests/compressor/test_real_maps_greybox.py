@@ -7,7 +7,7 @@ import pytest
 
 import greybox_cache as cache
 import greybox_checks as checks
-from conftest import COMPRESSOR_MAPS
+from testpaths import COMPRESSOR_MAPS
 from jturbo.api import in_map_metrics
 from jturbo.compressor import scales as sc
 from jturbo.compressor.mueller import line_coefficients

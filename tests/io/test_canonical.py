@@ -9,7 +9,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import CANONICAL_MAPS, kind_of
+from testpaths import CANONICAL_MAPS, kind_of
 
 from jturbo.errors import MapValidationError
 from jturbo.io import (

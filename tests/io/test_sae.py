@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import CANONICAL_MAPS
+from testpaths import CANONICAL_MAPS
 
 from jturbo.errors import MapValidationError
 from jturbo.io import (

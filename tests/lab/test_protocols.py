@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import CANONICAL, TURBINE_MAPS
+from testpaths import CANONICAL, TURBINE_MAPS
 
 from jturbo.io import read_map
 from jturbo.lab.protocols import (

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import CANONICAL
+from testpaths import CANONICAL
 from lab_families import Broken, Quadratic, synthetic_map
 
 from jturbo.lab.compare import METRIC_COLUMNS, SANITY_COLUMNS, compare

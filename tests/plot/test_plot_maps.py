@@ -31,7 +31,7 @@ from jturbo.plot import (  # noqa: E402
     speed_label,
 )
 
-from conftest import CANONICAL, CANONICAL_MAPS  # noqa: E402
+from testpaths import CANONICAL, CANONICAL_MAPS  # noqa: E402
 
 MIN_PNG_BYTES = 20_000
 MIN_CHROMATIC_COLOURS = 40
