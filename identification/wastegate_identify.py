@@ -144,7 +144,9 @@ def main(argv=None) -> int:
     # 3. hysteresis
     t0 = time.perf_counter()
     h0 = I.hysteresis_test(fit)
-    fit_d0 = I.identify(exps_dahl, params0=fit.params, output_step_s=step)
+    # the frictionless fit of friction data only has to be good enough for the score test (it cannot
+    # fit them anyway); the full Dahl fit that follows starts from it
+    fit_d0 = I.identify(exps_dahl, params0=fit.params, output_step_s=step, max_steps=40)
     h1 = I.hysteresis_test(fit_d0, refit=True)
     timings["hysteresis_s"] = time.perf_counter() - t0
     print(f"\nhysteresis test, reference data: needed={h0.needed} (F={h0.F:.3g}, p={h0.p_value:.3g}, "

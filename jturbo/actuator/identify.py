@@ -107,9 +107,13 @@ _STATE_KEYS = ("p_tank_Pa", "p_actuator_Pa", "position_mm")
 _SCALE = (1e-3, 1e-3, 1.0)  # channel units -> state units
 
 
-def prepare_dataset(series, *, output_step_s: float = 0.005, t_start_s: float | None = None,
-                    consts: ActuatorConstants = REFERENCE_CONSTANTS, sigma_floor=(1e-3, 1e-3, 1e-4)):
-    """``(Dataset, DatasetInfo)`` from a list of :class:`TimeSeries` (validated here)."""
+def prepare_dataset(series, *, output_step_s: float = 0.005, consts: ActuatorConstants = REFERENCE_CONSTANTS,
+                    sigma_floor=(1e-3, 1e-3, 1e-4)):
+    """``(Dataset, DatasetInfo)`` from a list of :class:`TimeSeries` (validated here).
+
+    Series may differ in length, sampling and measured channels: shorter ones are padded (inputs held,
+    residuals masked); ``sigma_floor`` (kPa, kPa, mm) bounds the estimated noise levels from below.
+    """
     series = list(series)
     if not series:
         raise ValueError("no experiments given")
@@ -142,10 +146,7 @@ def prepare_dataset(series, *, output_step_s: float = 0.005, t_start_s: float | 
         x0 = float(np.mean(np.asarray(ts["position_mm"])[:n0])) if "position_mm" in ts else np.nan
         pump0 = 0.0
         if "p_tank_Pa" in ts:
-            w = t <= t[0] + 0.3
-            if w.sum() >= 5:
-                slope = np.polyfit(t[w] - t[0], np.asarray(ts["p_tank_Pa"])[w] * 1e-3, 1)[0]
-                pump0 = 1.0 if slope < -0.5 else 0.0  # kPa/s: the pump drains a few kPa/s
+            pump0 = float(pump_state_from_tank(t, np.asarray(ts["p_tank_Pa"]) * 1e-3, consts=consts)[0][0])
         rows.append(dict(t=t, pwm=np.asarray(ts["pwm_pct"], float), volt=np.asarray(ts["supply_voltage_V"], float),
                          p_amb=p_amb, t_out=t[idx], y=y, m=m, sig=sig, p_act0=p_act0, x0=x0, pump0=pump0,
                          name=ts.meta.get("experiment", ts.meta.get("path", f"experiment {k + 1}")),
@@ -419,8 +420,10 @@ def _least_squares(residual, params0, data, *, transform, free, max_steps):
     compiled Jacobian that the hysteresis test needs, so the engine is asked not to."""
     from jturbo.fitting import least_squares
 
+    # rtol 1e-6 on the cost: 1e-6 of a chi-square of ~n is far below any statistical meaning, and the
+    # adaptive ODE solution makes the cost noisy at the ~1e-8 level, where LM would only creep
     return least_squares(residual, params0, data, method="lm", transform=transform, free=free,
-                         max_steps=max_steps, rtol=1e-8, atol=1e-10, gtol=1e-8, covariance=False)
+                         max_steps=max_steps, rtol=1e-6, atol=1e-10, gtol=1e-8, covariance=False)
 
 
 def _transforms(names):
@@ -538,7 +541,7 @@ def covariance_at(params: dict, p_tank0, data: Dataset, free_names, *, dahl_xs=D
 
 def identify(series=None, *, dahl: bool = False, params0: dict | None = None, fixed=(),
              output_step_s: float = 0.005, consts: ActuatorConstants = REFERENCE_CONSTANTS,
-             options: SolverOptions = SolverOptions(), max_steps: int = 80, raise_on_failure: bool = False,
+             options: SolverOptions = SolverOptions(), max_steps: int = 200, raise_on_failure: bool = False,
              dataset=None) -> ActuatorFit:
     """Fit all actuator parameters jointly to the experiments ``series`` (list of TimeSeries).
 
@@ -645,7 +648,7 @@ def compare_nested(fit0: ActuatorFit, fit1: ActuatorFit) -> tuple[float, float, 
 
 
 def hysteresis_test(fit_without: ActuatorFit, *, alpha: float = 1e-3, min_delta_aic: float = 10.0,
-                    dahl_xs_mm: float = DAHL_XS_TEST_MM, refit: bool = False, max_steps: int = 80,
+                    dahl_xs_mm: float = DAHL_XS_TEST_MM, refit: bool = False, max_steps: int = 200,
                     consts: ActuatorConstants = REFERENCE_CONSTANTS,
                     options: SolverOptions = SolverOptions()) -> HysteresisTest:
     """Decide from the data of ``fit_without`` (a fit without Dahl) whether Dahl friction is needed.

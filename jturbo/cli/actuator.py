@@ -33,7 +33,7 @@ def register(subparsers) -> None:
     q.add_argument("--force", action="store_true", help="replace existing output files")
     q.add_argument("--output-step", type=float, default=0.005, metavar="S",
                    help="residual sampling step in seconds (default 0.005; inputs are used at full rate)")
-    q.add_argument("--max-steps", type=int, default=80, help="Levenberg-Marquardt iteration limit")
+    q.add_argument("--max-steps", type=int, default=200, help="Levenberg-Marquardt iteration limit")
     q.add_argument("--no-hysteresis-test", action="store_true", help="skip the Dahl hysteresis test")
     q.add_argument("--no-figures", action="store_true", help="do not write figures")
     q.add_argument("--constants", metavar="FILE.json", default=None,

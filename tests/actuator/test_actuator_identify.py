@@ -173,3 +173,19 @@ def test_cli_rejects_bad_constants(experiments, tmp_path, capsys):
     c.write_text('{"membrane_area_m2": -1}')
     assert main(["actuator", "identify", str(data), "--out", str(tmp_path / "o"), "--constants", str(c)]) == 2
     assert "must be positive" in capsys.readouterr().err
+
+
+def test_dataset_pads_ragged_experiments_and_masks_missing_channels(experiments):
+    short = experiments[0].slice_time(0.0, 1.5).select(("pwm_pct", "supply_voltage_V", "p_actuator_Pa"))
+    data, info = I.prepare_dataset([experiments[1], short], output_step_s=OUTPUT_STEP_S)
+    assert data.t_in.shape == (2, 3001) and data.y_meas.shape == (2, 301, 3)
+    m = np.asarray(data.mask)
+    assert m[0].all()
+    assert m[1, :151, 1].all() and not m[1, 151:].any()  # chamber pressure only, 1.5 s of it
+    assert not m[1, :, 0].any() and not m[1, :, 2].any()
+    assert np.all(np.diff(np.asarray(data.t_in), axis=1) > 0)
+    assert np.all(np.diff(np.asarray(data.t_out), axis=1) >= 0)
+    assert np.isnan(float(data.x0[1])) and np.isfinite(float(data.p_act0[1]))
+    assert info.channels[1] == ("p_actuator_Pa",) and info.n_samples == (301, 151)
+    # noise levels are estimated from the data (100 Pa sensor noise, 25 Pa quantisation)
+    assert float(data.sigma[0, 1]) == pytest.approx(0.1, rel=0.2)
