@@ -13,7 +13,9 @@
 5. designs the gain-scheduled lambda-tuned PID on the identified actuator and the nominal boost model
    and runs the 80 Hz closed loop against a plant whose boost model differs (gain +6 %, lag +15 %):
    reference steps and the voltage disturbance, with and without compensator;
-6. writes figures in the style of thesis Figures 4.9, 4.11-4.13, 4.16-4.17 and ``OUT/summary.json``.
+6. writes figures in the style of thesis Figures 4.9, 4.11-4.13, 4.15 (the control structure, with jturbo's
+   reference-model block dashed), 4.16-4.17 and ``OUT/summary.json``. Thesis Fig. 4.14 (LP-wastegate open
+   vs closed in a two-stage engine) needs the mean-value engine model and is not drawn here.
 
 ``--solver-study`` adds the measured comparison of explicit (Tsit5, Dopri5, Bosh3) and implicit
 (Kvaerno5) solvers on the experiments. Everything here is synthetic: there is no public measured
@@ -202,6 +204,7 @@ def main(argv=None) -> int:
         "fopdt_L_s": design.fopdt[..., 2].tolist(), "K": np.asarray(design.schedule.K).tolist(),
         "Ti_s": np.asarray(design.schedule.Ti).tolist(), "Td_s": np.asarray(design.schedule.Td).tolist()}
     fig(AP.plot_fopdt_fits(design), "fig_fopdt_grid.png")
+    fig(AP.plot_control_structure(), "fig_4_15_control_structure.png")
     plant_boost = B.REFERENCE_BOOST._replace(dp_ref_kPa=B.REFERENCE_BOOST.dp_ref_kPa * 1.06,
                                              tau_ref_s=B.REFERENCE_BOOST.tau_ref_s * 1.15)
     t0 = time.perf_counter()

@@ -183,3 +183,75 @@ def plot_boost_voltage(res_comp, res_unc=None, *, synthetic=True,
     ax[2].legend(fontsize=7)
     _title(fig, title, synthetic)
     return fig
+
+
+def plot_control_structure(*, reference_model: bool = True,
+                           title="Boost control structure (thesis Fig. 4.15)") -> Figure:
+    """Block diagram of the boost controller as simulated by :func:`jturbo.actuator.closed_loop.simulate_boost_loop`.
+
+    Thesis Fig. 4.15: static feed-forward PWM(p_ref, N), gain-scheduled PID on the boost error (derivative
+    on the filtered process variable), voltage compensator (4.12) in front of the actuator, supply voltage
+    as the disturbance. ``reference_model=True`` adds jturbo's reference-model block (drawn dashed: not in
+    the thesis): the PID follows the FOPDT response the feed-forward step is expected to produce, not the
+    raw step, so it does not fight the feed-forward (without it the lambda-tuned loop overshoots reference
+    steps by 7-26 kPa in simulation).
+    """
+    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
+
+    fig = Figure(figsize=(9.0, 3.6), layout="constrained")
+    ax = fig.add_subplot()
+    ax.set_xlim(0, 10.4)
+    ax.set_ylim(0, 4.2)
+    ax.axis("off")
+
+    def block(x, y, w, h, text, dashed=False, color="#e8eef7"):
+        ax.add_patch(FancyBboxPatch((x, y), w, h, boxstyle="round,pad=0.03", linewidth=1.2,
+                                    linestyle="--" if dashed else "-", facecolor="white" if dashed else color,
+                                    edgecolor="0.2"))
+        ax.text(x + w / 2, y + h / 2, text, ha="center", va="center", fontsize=8.5)
+
+    def arrow(p0, p1, text=None, offset=(0.0, 0.12)):
+        ax.add_patch(FancyArrowPatch(p0, p1, arrowstyle="-|>", mutation_scale=11, linewidth=1.0, color="0.15"))
+        if text:
+            ax.text((p0[0] + p1[0]) / 2 + offset[0], (p0[1] + p1[1]) / 2 + offset[1], text, ha="center",
+                    va="bottom", fontsize=8)
+
+    def summing(x, y):
+        ax.add_patch(FancyBboxPatch((x - 0.13, y - 0.13), 0.26, 0.26, boxstyle="circle,pad=0", facecolor="white",
+                                    edgecolor="0.2"))
+        ax.text(x, y, "+", ha="center", va="center", fontsize=9)
+
+    y_main = 1.6
+    block(2.2, 3.0, 2.0, 0.7, "feed-forward\nPWM(p_ref, N)")
+    if reference_model:
+        block(1.0, 1.25, 1.4, 0.7, "reference model\n(FOPDT, jturbo)", dashed=True)
+        arrow((0.25, y_main), (1.0, y_main), "p_ref")
+        arrow((2.4, y_main), (2.95, y_main))
+    else:
+        arrow((0.25, y_main), (2.95, y_main), "p_ref")
+    ax.plot([0.6, 0.6, 2.2], [y_main, 3.35, 3.35], color="0.15", linewidth=1.0)
+    arrow((2.0, 3.35), (2.2, 3.35))
+    summing(3.08, y_main)
+    block(3.5, 1.25, 1.7, 0.7, "gain-scheduled PID\n(4.14)-(4.15), D on PV")
+    arrow((3.21, y_main), (3.5, y_main), "e")
+    summing(5.65, y_main)
+    arrow((5.2, y_main), (5.52, y_main))
+    ax.plot([4.2, 5.65], [3.35, 3.35], color="0.15", linewidth=1.0)
+    arrow((5.65, 3.35), (5.65, y_main + 0.13))
+    block(6.0, 1.25, 1.45, 0.7, "voltage\ncompensator (4.12)")
+    arrow((5.78, y_main), (6.0, y_main), "PWM", offset=(0.0, 0.38))
+    block(7.85, 1.25, 1.15, 0.7, "actuator\n(wastegate)")
+    arrow((7.45, y_main), (7.85, y_main), "PWM'", offset=(0.0, 0.38))
+    block(9.3, 1.25, 0.95, 0.7, "engine /\nturbo")
+    arrow((9.0, y_main), (9.3, y_main), "x")
+    ax.text(6.72, 0.45, "supply voltage U\n(disturbance)", ha="center", va="center", fontsize=8)
+    arrow((6.72, 0.75), (6.72, 1.25))
+    ax.plot([6.72, 8.42], [0.95, 0.95], color="0.15", linewidth=1.0)  # U also drives the valve (U/12 PWM)
+    arrow((8.42, 0.95), (8.42, 1.25))
+    # measured boost pressure back to the summing junction (and the PID's derivative on PV)
+    ax.plot([10.25, 10.35, 10.35, 3.08], [y_main, y_main, 0.25, 0.25], color="0.15", linewidth=1.0)
+    arrow((3.08, 0.25), (3.08, y_main - 0.13))
+    ax.text(3.22, 0.55, "-", fontsize=11, ha="center")
+    ax.text(9.0, 0.32, "p_boost (measured)", fontsize=8, ha="center")
+    _title(fig, title + ("  — dashed: jturbo addition" if reference_model else ""), False)
+    return fig

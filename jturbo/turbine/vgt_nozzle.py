@@ -13,11 +13,14 @@ spec (4.4) (exhaust k, C1 at the critical ratio, C1-regularised within ``delta``
 beta_0 it continues as reverse flow). xi is the raw vane position in [0, 1]. 1 - g is kept above 0.05
 by a smooth floor (C2; inactive on any real map).
 
-Option ``centrifugal=True`` (not in the source) adds the speed dependence of the zero-flow ratio by the
-centrifugal head of spec (2.52): Pi_eff = Pi beta_0(N) / (1 - g(xi)) with beta_0(N) =
+Option ``centrifugal`` (default True; not in the source) adds the speed dependence of the zero-flow ratio
+by the centrifugal head of spec (2.52): Pi_eff = Pi beta_0(N) / (1 - g(xi)) with beta_0(N) =
 (1 + omega^2 r_in^2 c / (2 cp T_ref))^(k/(k-1)) and one fitted geometry factor c in (-0.5, 0.99)
 (:func:`jturbo.turbine.scales.zero_flow_ratio`); the curves then meet the abscissa at
-beta = beta_0(N) / (1 - g(xi)).
+beta = beta_0(N) / (1 - g(xi)). Why it is the default: a radial turbine's zero-flow expansion ratio rises
+with speed (the rotor pumps against the flow), and Moraal's speed-independent form only fitted his
+turbine 2. On the measured turbotools fixed-geometry map the speed-independent form (``centrifugal=False``,
+the source's model exactly) leaves 3.8 % RMS flow error, the default 1.45 %. With c = 0 the two coincide.
 
 m_ref = ``scales.flow_ref`` (A dimensionless). Efficiency: the U/C quadratic of
 :mod:`jturbo.turbine.efficiency`. Parameters ``{"flow": {"A": (Da + 1,), "g": (Dg + 1,)[, "c": ()]},
@@ -68,16 +71,16 @@ class VGTNozzle(AbstractTurbineFamily):
     """Moraal's VGT modified nozzle (module docstring).
 
     Options: ``degree`` of A(xi) and g(xi) (<= 2, capped at V - 1), ``centrifugal`` (speed-dependent
-    zero-flow ratio), ``delta`` (regularisation band).
+    zero-flow ratio, default True; False is Moraal's speed-independent form), ``delta`` (regularisation band).
     """
 
     name = "vgt_nozzle"
     description = ("Moraal's VGT nozzle (spec 3.4): isentropic nozzle with area A(vane) and zero-flow pressure "
-                   "ratio 1 - g(vane), g quadratic in vane position; speed-independent (centrifugal=True adds "
-                   "beta_0(N))")
+                   "ratio 1 - g(vane), g quadratic in vane position, times the centrifugal beta_0(N) of (2.52) "
+                   "(centrifugal=False: Moraal's speed-independent form)")
 
     degree: int = MAX_DEGREE
-    centrifugal: bool = False
+    centrifugal: bool = True
     delta: float = 0.01
 
     def __post_init__(self):

@@ -168,3 +168,21 @@ def test_voltage_disturbance_rejected_with_compensator(design):
     assert err_c <= 1.0  # thesis: mean error 1 kPa (0.8 %) on the engine
     assert err_u > 2.0 * err_c  # the PID alone rejects it much worse
     assert np.max(np.abs(runs[True].p_boost[w] - 200.0)) < 3.0
+
+
+def test_control_structure_figure_marks_the_reference_model_as_an_addition():
+    from matplotlib.patches import FancyBboxPatch
+
+    from jturbo.actuator.plot import plot_control_structure
+
+    def blocks(fig):
+        return [p for p in fig.axes[0].patches if isinstance(p, FancyBboxPatch)]
+
+    with_rm, without = plot_control_structure(), plot_control_structure(reference_model=False)
+    texts = [t.get_text() for t in with_rm.axes[0].texts]
+    assert any("feed-forward" in t for t in texts) and any("compensator" in t for t in texts)
+    assert any("PID" in t for t in texts) and any("reference model" in t for t in texts)
+    assert not any("reference model" in t.get_text() for t in without.axes[0].texts)
+    dashed = [p for p in blocks(with_rm) if p.get_linestyle() not in ("-", "solid")]
+    assert len(dashed) == 1  # the one jturbo addition
+    assert len(blocks(with_rm)) == len(blocks(without)) + 1

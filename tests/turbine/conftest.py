@@ -54,14 +54,15 @@ def mlp_synthetic(synthetic_noisy):
 
 @pytest.fixture(scope="session")
 def nozzle_vgt(synthetic_exact):
-    """Moraal's VGT nozzle at known parameters on the SYNTHETIC VGT layout: (map, true params, generator, fit)."""
+    """Moraal's VGT nozzle (speed-independent, as in the source) at known parameters on the SYNTHETIC VGT
+    layout: (map, true params, generator, fit)."""
     import numpy as np
 
     from jturbo.maps import TurbineMap
     from jturbo.turbine import TurbineFit, scales_for
 
     m0 = synthetic_exact[0]
-    fam = get_family("vgt_nozzle")
+    fam = get_family("vgt_nozzle", centrifugal=False)
     true = {"flow": {"A": np.array([0.35, 0.9, -0.2]), "g": np.array([0.12, -0.06, -0.03])},
             "eff": {"a": np.zeros((4, 6))}}
     gen = TurbineFit(fam, true, scales_for(m0)[0])

@@ -59,9 +59,12 @@ def test_vgt_nozzle_recovers_g_quadratic_in_vane_position(nozzle_vgt):
         assert float(fit.predict_mass_flow(1e5, beta_0 + 0.05, xi)) > 0 > float(fit.predict_mass_flow(1e5, beta_0 - 0.05, xi))
 
 
-def test_vgt_nozzle_centrifugal_option_adds_the_speed_shift(turbotools):
-    """centrifugal=True: the zero-flow ratio becomes beta_0(N) / (1 - g), rising with speed as (2.52)."""
-    fit = get_family("vgt_nozzle", centrifugal=True).fit(turbotools)
+def test_vgt_nozzle_centrifugal_default_adds_the_speed_shift(turbotools):
+    """Default (centrifugal=True): the zero-flow ratio becomes beta_0(N) / (1 - g), rising with speed as
+    (2.52); flow RMS <= 2 % on turbotools, where Moraal's speed-independent form cannot follow the speed
+    lines (measured 3.8 %: reported, not asserted as a pass)."""
+    fit = get_family("vgt_nozzle").fit(turbotools)
+    assert fit.family.centrifugal
     assert fit.converged and fit.errors(turbotools)["flow"]["rms_pct"] <= 2.0
     b0 = fit.zero_flow_ratio(np.array([0.0, 3e4, 6e4]))
     c, g = float(fit.params["flow"]["c"]), float(fit.params["flow"]["g"][0])
