@@ -65,3 +65,7 @@ class TraceValidationError(InputValidationError):
 
 class FitError(JturboError, RuntimeError):
     """A fit failed (NaN residuals, singular problem, no convergence) and the caller asked to be told."""
+
+
+class FitInputError(JturboError, ValueError):
+    """The arguments of a fit are malformed (shapes, masks, transforms, initial guess outside bounds)."""

@@ -29,12 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from jturbo.errors import JturboError
+from jturbo.errors import FitInputError  # noqa: F401 (defined with the other errors; re-exported here)
 from jturbo.fitting.transforms import INTERVAL, POSITIVE, FlatTransform, Identity, Transform, is_transform
-
-
-class FitInputError(JturboError, ValueError):
-    """The arguments of a fit are malformed (shapes, masks, transforms, initial guess outside bounds)."""
 
 
 # ----------------------------------------------------------------------------- pytree helpers
