@@ -247,7 +247,8 @@ def sanity_scores(fit, m=None, grid=None, *, speed_min=None, speed_fraction=SPEE
     p_next = p_all[S * F: S * F + (S - 1) * F].reshape(S - 1, F)
     p_eps, p_low = p_all[-2], p_all[-1]
     eff = None
-    if getattr(fit.family, "predicts_efficiency", False):
+    # the fit, not the family, decides: a family with efficiency fitted to a map without efficiency has none
+    if getattr(fit, "has_efficiency", getattr(fit.family, "predicts_efficiency", False)):
         eff = np.asarray(fit.predict_efficiency(s.ravel(), q.ravel()), float).reshape(S, F)
 
     rows = []

@@ -148,3 +148,14 @@ def test_not_applicable_cases(toy_map):
     turbine = TurbineMap(speed=[1.0, 1.0], mass_flow=[0.1, 0.2], expansion_ratio=[1.5, 2.0],
                          meta=MapMeta(kind="turbine"))
     assert sanity_scores(toy_fit(), turbine) == []
+
+
+def test_fit_without_efficiency_data_gets_no_efficiency_check(toy_map):
+    """A family that predicts efficiency, fitted to a map without efficiency data: the fit has no efficiency
+    model, so the efficiency check is left out (not an error)."""
+    fit = toy_fit()
+    fit.efficiency_fitted = False
+    rows = rows_of(fit, toy_map)
+    assert "efficiency_out_of_range" not in rows
+    assert rows["stable_branch_monotone"]["passed"] and rows["speed_line_crossings"]["passed"]
+    assert "efficiency_out_of_range" in rows_of(toy_fit(), toy_map)
