@@ -163,7 +163,7 @@ def fit_efficiency(m: CompressorMap, scales, flow: dict, lines: gb.LineTable, *,
 
 # ---- the families ------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Canova(AbstractCompressorFamily):
+class Canova(rfit.RationalFlowFamily, AbstractCompressorFamily):
     """Canova grey box, joint fit (see module docstring).
 
     Options:
@@ -183,9 +183,7 @@ class Canova(AbstractCompressorFamily):
     max_steps: int = 300
 
     def init_params(self, m: CompressorMap, scales: sc.Scales) -> dict:
-        flow = rfit.initial_flow(m, scales)
-        anchors, lines = rfit.anchors_for(m, scales, self.fit_margin, self.mach_extrap)
-        flow = rfit.to_physical(rfit.internal_from_physical(flow, anchors), {"anchors": anchors})
+        flow, lines = self.initial_flow_params(m, scales)
         eff = zero_power()
         if m.efficiency is not None:
             refs = eff_refs(m, scales, lines)
@@ -193,24 +191,11 @@ class Canova(AbstractCompressorFamily):
             eff = eff_to_physical(initial_eff_internal(m, scales, refs), ctx)
         return {"flow": _np_tree(flow), "eff": _np_tree(eff)}
 
-    def pressure_ratio(self, params, scales, speed, mass_flow):
-        return rf.pressure_ratio(params["flow"], scales, speed, mass_flow)
-
-    def mass_flow(self, params, scales, speed, pressure_ratio):
-        return rf.mass_flow(params["flow"], scales, speed, pressure_ratio)
-
     def efficiency(self, params, scales, speed, mass_flow):
         return efficiency(params, scales, speed, mass_flow)
 
-    def flow_limits(self, params, scales, speed):
-        return rf.flow_limits(params["flow"], scales, speed)
-
     def fit(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
-        direction = self.check_direction(direction)
-        max_steps = int(options.pop("max_steps", self.max_steps))
-        scales, nominal = sc.scales_for(m)
-        flow_fit, anchors, lines = rfit.fit_flow(m, scales, direction, fit_margin=self.fit_margin,
-                                                 mach_extrap=self.mach_extrap, max_steps=max_steps, **options)
+        direction, max_steps, scales, nominal, flow_fit, lines = self.fit_flow_stage(m, direction, options)
         params = {"flow": flow_fit.params, "eff": zero_power()}
         std = {"flow": flow_fit.std, "eff": _np_tree(zero_power())}
         results = {"flow": flow_fit.result}

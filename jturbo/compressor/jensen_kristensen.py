@@ -128,7 +128,7 @@ def initial_eff(m: CompressorMap, scales) -> dict:
 
 
 @dataclass(frozen=True)
-class JensenKristensen(AbstractCompressorFamily):
+class JensenKristensen(rfit.RationalFlowFamily, AbstractCompressorFamily):
     """Jensen & Kristensen (see module docstring). Options as :class:`jturbo.compressor.canova.Canova`."""
 
     name = "jensen_kristensen"
@@ -142,30 +142,15 @@ class JensenKristensen(AbstractCompressorFamily):
     max_steps: int = 300
 
     def init_params(self, m: CompressorMap, scales: sc.Scales) -> dict:
-        anchors, lines = rfit.anchors_for(m, scales, self.fit_margin, self.mach_extrap)
-        flow = rfit.to_physical(rfit.internal_from_physical(rfit.initial_flow(m, scales), anchors),
-                                {"anchors": anchors})
+        flow, _ = self.initial_flow_params(m, scales)
         eff = initial_eff(m, scales) if m.efficiency is not None else {k: np.zeros(3) for k in EFF_KEYS}
         return {"flow": _np_tree(flow), "eff": _np_tree(eff)}
-
-    def pressure_ratio(self, params, scales, speed, mass_flow):
-        return rf.pressure_ratio(params["flow"], scales, speed, mass_flow)
-
-    def mass_flow(self, params, scales, speed, pressure_ratio):
-        return rf.mass_flow(params["flow"], scales, speed, pressure_ratio)
 
     def efficiency(self, params, scales, speed, mass_flow):
         return efficiency(params, scales, speed, mass_flow)
 
-    def flow_limits(self, params, scales, speed):
-        return rf.flow_limits(params["flow"], scales, speed)
-
     def fit(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
-        direction = self.check_direction(direction)
-        max_steps = int(options.pop("max_steps", self.max_steps))
-        scales, nominal = sc.scales_for(m)
-        flow_fit, anchors, lines = rfit.fit_flow(m, scales, direction, fit_margin=self.fit_margin,
-                                                 mach_extrap=self.mach_extrap, max_steps=max_steps, **options)
+        direction, max_steps, scales, nominal, flow_fit, lines = self.fit_flow_stage(m, direction, options)
         ctx = eff_context(lines, self.mach_extrap)
         params = {"flow": flow_fit.params, "eff": {k: np.zeros(3) for k in EFF_KEYS}}
         std = {"flow": flow_fit.std, "eff": {k: np.zeros(3) for k in EFF_KEYS}}

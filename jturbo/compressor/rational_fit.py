@@ -17,6 +17,7 @@ import numpy as np
 
 from jturbo.compressor import _greybox as gb
 from jturbo.compressor import rational_flow as rf
+from jturbo.compressor import scales as sc
 from jturbo.maps import CompressorMap
 
 
@@ -108,3 +109,35 @@ def pole_notes(flow: dict, scales, lines: gb.LineTable, mach_ext: float, family:
     if np.any(k3g <= 0):
         notes.append(f"{family}: k3 <= 0 for some Ma in [0, {mach_ext:.3g}]: no valid flow range there")
     return notes
+
+
+class RationalFlowFamily:
+    """Mixin of the families whose flow model is the rational form (2.40)-(2.41) (``canova``,
+    ``jensen_kristensen``): predictions delegate to :mod:`jturbo.compressor.rational_flow`, the initial
+    flow parameters and the flow stage of the fit are those of this module. The family provides the
+    fields ``fit_margin``, ``mach_extrap`` and ``max_steps``; put the mixin first among the bases."""
+
+    def pressure_ratio(self, params, scales, speed, mass_flow):
+        return rf.pressure_ratio(params["flow"], scales, speed, mass_flow)
+
+    def mass_flow(self, params, scales, speed, pressure_ratio):
+        return rf.mass_flow(params["flow"], scales, speed, pressure_ratio)
+
+    def flow_limits(self, params, scales, speed):
+        return rf.flow_limits(params["flow"], scales, speed)
+
+    def initial_flow_params(self, m: CompressorMap, scales) -> tuple[dict, gb.LineTable]:
+        """(physical initial flow parameters consistent with the pole constraint, line table)."""
+        anchors, lines = anchors_for(m, scales, self.fit_margin, self.mach_extrap)
+        flow = to_physical(internal_from_physical(initial_flow(m, scales), anchors), {"anchors": anchors})
+        return flow, lines
+
+    def fit_flow_stage(self, m: CompressorMap, direction: str, options: dict):
+        """The common first part of ``fit``: (direction, max_steps, scales, nominal, flow solve, line table).
+        ``options`` loses ``max_steps``; the rest goes to the least-squares solve."""
+        direction = self.check_direction(direction)
+        max_steps = int(options.pop("max_steps", self.max_steps))
+        scales, nominal = sc.scales_for(m)
+        flow_fit, _, lines = fit_flow(m, scales, direction, fit_margin=self.fit_margin,
+                                      mach_extrap=self.mach_extrap, max_steps=max_steps, **options)
+        return direction, max_steps, scales, nominal, flow_fit, lines
