@@ -77,13 +77,22 @@ def fit(m, family: str | None = None, direction: str | None = None, **options):
         family: registry name (``jturbo families`` lists them) or a family instance; default per kind
             (:data:`DEFAULT_FAMILY`).
         direction: ``"II"`` (pressure ratio from flow) or ``"I"`` (flow from pressure ratio); default per
-            kind (:data:`DEFAULT_DIRECTION`: II for compressors, I for turbines).
-        **options: family options (dataclass fields) and fit options (e.g. ``max_steps``).
+            kind (:data:`DEFAULT_DIRECTION`: II for compressors, I for turbines), or the family's only
+            direction when it lacks that one (e.g. ``mlp_model1``: I).
+        **options: family options (dataclass fields) and fit options (e.g. ``max_steps``;
+            ``physics_weight`` for compressor maps: the physics penalties of
+            :mod:`jturbo.compressor.physics`, 0 = the plain fit).
     """
     m = load_map(m)
     family = DEFAULT_FAMILY.get(m.kind) if family is None else family
-    direction = DEFAULT_DIRECTION.get(m.kind, "II") if direction is None else direction
+    if options.get("physics_weight") and m.kind != "compressor":
+        raise JturboError(f"physics_weight applies to compressor maps (spec 02 §2.8), not to a {m.kind} map")
     fam, rest = family_for(m.kind, family, options)
+    if direction is None:
+        direction = DEFAULT_DIRECTION.get(m.kind, "II")
+        dirs = tuple(getattr(fam, "directions", ()) or ())
+        if dirs and direction not in dirs:  # e.g. a Model-I-only family: its only direction
+            direction = dirs[0]
     return fam.fit(m, direction, **rest)
 
 

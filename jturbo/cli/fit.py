@@ -1,4 +1,4 @@
-"""``jturbo fit [PATH] --family NAME [--direction I|II] [--json] [--out DIR]``: fit one family to a map.
+"""``jturbo fit [PATH] --family NAME [--direction I|II] [--json] [--out DIR] [--physics-weight W]``: fit one family to a map.
 
 Prints the parameters with their standard errors, the fit's notes and the in-map error metrics
 (:func:`jturbo.api.in_map_metrics`). ``--json`` prints exactly one JSON object (documented in the README
@@ -52,6 +52,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="new folder to write params.json, metrics.csv and fit.png into")
     p.add_argument("--max-steps", type=int, default=None, help="iteration cap of each least-squares stage")
+    p.add_argument("--physics-weight", type=float, default=0.0, metavar="W",
+                   help="weight of the physics-informed extrapolation penalties (spec 02 §2.8) on virtual points "
+                        "outside the map, compressor families only (default 0: the plain fit)")
     p.set_defaults(handler=run)
 
 
@@ -127,7 +130,8 @@ def metrics_csv(metrics: list[dict]) -> str:
 
 def fit_figure(result, m):
     """The map with the fitted lines: compressor — pressure ratio vs flow per speed line, plus two
-    extrapolated lines below the lowest mapped speed; turbine — flow vs expansion ratio per speed line."""
+    extrapolated lines below the lowest mapped speed (a Model-I-only family: its flow over each line's
+    measured pressure ratios, no extrapolated lines); turbine — flow vs expansion ratio per speed line."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -143,6 +147,16 @@ def fit_figure(result, m):
             ln = result.speed_line(float(s), float(vanes[i]), beta_min=float(r.min()), beta_max=float(r.max()))
             fitted.append((float(s), ln["expansion_ratio"], ln["mass_flow"]))
         plot_speed_lines(ax, fitted, unit=unit, label=False, style={"color": "0.1", "linewidth": 0.9})
+    elif "II" not in getattr(result.family, "directions", ("II",)):
+        # a Model-I-only family (e.g. mlp_model1): flow from pressure ratio over each line's measured range
+        ax = plot_compressor_map(m, efficiency_contours=m.efficiency is not None)
+        fitted = []
+        for i, s in enumerate(m.line_speeds):
+            r = np.asarray(m.pressure_ratio)[m.line_points(i)]
+            pr = np.linspace(float(r.min()), float(r.max()), 80)
+            fitted.append((float(s), result.predict_mass_flow(np.full_like(pr, float(s)), pr), pr))
+        plot_speed_lines(ax, fitted, unit=unit, label=False)
+        ax.legend(loc="upper left", fontsize=6.5, framealpha=0.9)
     else:
         ax = plot_compressor_map(m, efficiency_contours=m.efficiency is not None)
         fitted = []
@@ -204,6 +218,8 @@ def run(args) -> int:
     if not args.json:
         warn_all(m)
     options = {} if args.max_steps is None else {"max_steps": args.max_steps}
+    if args.physics_weight != 0.0:
+        options["physics_weight"] = args.physics_weight
     result = fit(m, family=args.family, direction=args.direction, **options)
     metrics = in_map_metrics(result, m)
     obj = result_object(result, metrics)

@@ -10,7 +10,10 @@ Model II: pressure ratio from flow; spec 01 §1.6) and whether it predicts effic
 - ``fit(m, direction)``: by default the joint fit of :func:`fit_joint` (flow parameters by weighted least
   squares of the relative error in the predicted variable, then efficiency parameters by least squares
   of the error in efficiency points); staged or ODR families override it. A family never contains an
-  optimiser loop: it calls :mod:`jturbo.fitting`.
+  optimiser loop: it calls :mod:`jturbo.fitting`. Every ``fit`` (the default and each override, wrapped
+  once by ``__init_subclass__``) also accepts ``physics_weight``: > 0 adds the physics-informed
+  extrapolation penalties of spec 02 §2.8 as a polish of the family's own fit
+  (:mod:`jturbo.compressor.physics`); 0 (the default) leaves the fit untouched.
 
 Parameters are a dict ``{"flow": pytree, "eff": pytree}`` so that the two fits are separate problems.
 Constraints are parameter transforms (``transforms()``), not clipping.
@@ -79,6 +82,16 @@ class AbstractCompressorFamily(abc.ABC):
         """
         return jnp.zeros_like(speed), jnp.full_like(speed, jnp.inf)
 
+    #: True for families whose own ``fit`` takes ``physics_weight`` (penalties built into their fit);
+    #: every other family gets the generic penalised polish of :func:`_physics_dispatch`
+    native_physics: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("fit")
+        if own is not None and not getattr(own, "_physics_dispatch", False):
+            cls.fit = _physics_dispatch(own)
+
     # ---- fitting ------------------------------------------------------------------------------
     def fit(self, m: CompressorMap, direction: str = "II", **options) -> "CompressorFit":
         """Fit the family to a map (default: :func:`fit_joint`)."""
@@ -90,6 +103,50 @@ class AbstractCompressorFamily(abc.ABC):
             supported = ", ".join(f"Model {d}" for d in self.directions)
             raise FamilyError(f"family '{self.name}' supports {supported} only, not Model {direction}")
         return direction
+
+
+def _physics_dispatch(fit_method):
+    """Wrap a family's ``fit`` so that it accepts ``physics_weight`` (spec 02 §2.8 penalties).
+
+    ``physics_weight`` absent, None or 0: the family's own fit, unchanged (bit-identical). > 0: the
+    family's own fit, then :func:`jturbo.compressor.physics.refine_with_physics` (a penalised polish of
+    the flow and efficiency parameters on virtual points outside the map). Families without Model II
+    raise :class:`FamilyError` (the penalties are stated on pressure ratio). Families with
+    ``native_physics = True`` receive ``physics_weight`` in their own ``fit`` instead.
+    """
+
+    @functools.wraps(fit_method)
+    def fit(self, m, *args, physics_weight=None, **options):
+        if self.native_physics:
+            if physics_weight is not None:
+                options["physics_weight"] = physics_weight
+            return fit_method(self, m, *args, **options)
+        weight = 0.0 if physics_weight is None else _check_weight(physics_weight)
+        if weight == 0.0:
+            return fit_method(self, m, *args, **options)
+        if "II" not in self.directions:
+            raise FamilyError(f"family '{self.name}' has no Model II (pressure ratio from flow): "
+                              f"physics_weight = {weight:g} cannot be applied (the penalties of spec 02 §2.8 "
+                              "are stated on pressure ratio); use physics_weight = 0")
+        from jturbo.compressor.physics import refine_with_physics
+
+        return refine_with_physics(fit_method(self, m, *args, **options), m, weight)
+
+    fit._physics_dispatch = True
+    return fit
+
+
+def _check_weight(weight) -> float:
+    try:
+        w = float(weight)
+    except (TypeError, ValueError):
+        raise FamilyError(f"physics_weight must be a number >= 0, got {weight!r}") from None
+    if not (np.isfinite(w) and w >= 0.0):
+        raise FamilyError(f"physics_weight must be a finite number >= 0, got {weight!r}")
+    return w
+
+
+AbstractCompressorFamily.fit = _physics_dispatch(AbstractCompressorFamily.fit)
 
 
 def normalise_direction(direction) -> str:
@@ -113,8 +170,10 @@ def _vmapped_limits(family: AbstractCompressorFamily):
     return jax.jit(jax.vmap(family.flow_limits, in_axes=(None, None, 0)))
 
 
-#: prediction calls are padded to the next of these sizes (one compilation per family, method and bucket)
-PREDICT_BUCKETS = (64, 256, 1024, 4096, 16384, 65536)
+#: prediction calls are padded to the next of these sizes (one compilation per family, method and bucket).
+#: Few, large buckets: evaluating 4096 points costs well under a millisecond for the closed-form families,
+#: while every extra bucket costs a trace + compile (~50 ms) in each new process.
+PREDICT_BUCKETS = (4096, 65536, 1048576)
 
 
 def _predict_bucket(n: int) -> int:

@@ -16,6 +16,10 @@ _FAMILIES: dict[str, str] = {
     "mueller": "jturbo.compressor.mueller:Mueller",
     "zslm": "jturbo.compressor.zslm:ZSLM",
     "ellipse": "jturbo.compressor.ellipse:Ellipse",
+    "mlp": "jturbo.compressor.mlp:CompressorMLP",
+    "mlp_model1": "jturbo.compressor.mlp:CompressorMLPModel1",
+    "mls": "jturbo.compressor.mls:MLS",
+    "hybrid": "jturbo.compressor.hybrid:Hybrid",
 }
 
 
