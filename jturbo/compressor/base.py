@@ -171,9 +171,10 @@ def _vmapped_limits(family: AbstractCompressorFamily):
 
 
 #: prediction calls are padded to the next of these sizes (one compilation per family, method and bucket).
-#: Few, large buckets: evaluating 4096 points costs well under a millisecond for the closed-form families,
-#: while every extra bucket costs a trace + compile (~50 ms) in each new process.
-PREDICT_BUCKETS = (4096, 65536, 1048576)
+#: Few, large buckets (x4 apart): evaluating 4096 points costs well under a millisecond for the closed-form
+#: families, while every extra bucket costs a trace + compile (~50 ms) in each new process; x4 keeps the
+#: padding waste small for the costly predictions (MLS solves a local system per point).
+PREDICT_BUCKETS = (4096, 16384, 65536, 262144, 1048576)
 
 
 def _predict_bucket(n: int) -> int:

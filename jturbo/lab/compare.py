@@ -81,6 +81,14 @@ class FamilyEntry:
     by_name: bool = False  # built from the registry by name (so a worker process can build it too)
 
 
+#: options the lab gives the registry families it builds by name (recorded in ``Comparison.settings``;
+#: families passed as objects are used as they are). The lab fits every family 11 times (in_map, the drop
+#: protocols and one fit per left-out line), so the MLPs run 64 multistart starts per fit instead of their
+#: default 256: on GT35V ~27 % (Model II) and ~7 % (Model I) of the starts reach the best basin, so 64
+#: starts miss it with probability ~1e-9 and ~1 %.
+LAB_FAMILY_OPTIONS: dict[str, dict] = {"mlp": {"n_starts": 64}, "mlp_model1": {"n_starts": 64}}
+
+
 def registered_families(kind: str) -> list[str]:
     """Names in the family registry of a map kind (empty when that kind has no registry yet)."""
     from jturbo.api import registry_for
@@ -120,7 +128,8 @@ def resolve_families(kind: str, spec="all") -> list[FamilyEntry]:
             if name not in known:
                 raise CompareError(f"unknown {kind} family '{name}' (registered: {', '.join(known) or 'none'})")
             try:
-                entry = FamilyEntry(name, registry_for(kind).get_family(name), by_name=True)
+                entry = FamilyEntry(name, registry_for(kind).get_family(name, **LAB_FAMILY_OPTIONS.get(name, {})),
+                                    by_name=True)
             except Exception as e:  # a broken family module must not stop the comparison
                 entry = FamilyEntry(name, None, f"could not build the family: {type(e).__name__}: {e}", True)
         if name in seen:
@@ -566,6 +575,8 @@ def compare(m: AbstractMap, families="all", protocols="all", *, direction: str =
     settings = {"families": [e.name for e in entries], "protocols": list(protocol_names), "direction": direction,
                 "batch": batch, "normalisation": {"flow_span": norm.flow_span, "ratio_span": norm.ratio_span},
                 "plan_options": dict(plan_options),
+                "family_options": {e.name: dict(LAB_FAMILY_OPTIONS[e.name]) for e in entries
+                                   if e.by_name and e.name in LAB_FAMILY_OPTIONS},
                 "sanity": getattr(sanity_fn, "__module__", None) if sanity_fn is not None else None}
     return Comparison(m, metrics, sanity_df, residuals, runs, plan_map, failures, settings, timings, grids,
                       curve_data)

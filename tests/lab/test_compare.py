@@ -274,3 +274,14 @@ def test_parallel_comparison_equals_the_single_process_one(synth, comparison):
     assert c2.metrics.rms_pct.to_numpy() == pytest.approx(ref.rms_pct.to_numpy(), rel=1e-9, abs=1e-12, nan_ok=True)
     assert [f["family"] for f in c2.failures] == ["broken_test"] * len(c2.failures) and c2.failures
     assert set(c2.curves) == {"quadratic_test", "broken_test"}
+
+
+def test_lab_family_options_apply_to_families_built_by_name_only():
+    from jturbo.compressor.mlp import CompressorMLP
+    from jturbo.lab.compare import LAB_FAMILY_OPTIONS, resolve_families
+
+    (by_name,) = resolve_families("compressor", "mlp")
+    assert by_name.by_name and by_name.family.n_starts == LAB_FAMILY_OPTIONS["mlp"]["n_starts"] == 64
+    mine = CompressorMLP(n_starts=300)
+    (given,) = resolve_families("compressor", [mine])
+    assert given.family is mine and given.family.n_starts == 300
