@@ -26,7 +26,7 @@ coefficients, 4 (the default): 22 — Moraal's two networks. The efficiency resi
 The joint network trades the two errors off, so the weight decides where on that trade-off the fit lands.
 Default ``efficiency_weight=None``: **tolerance-balanced** (:meth:`CompressorMLP._balance_weight`): the
 multistart runs at the ratio of the target tolerances, ``w0 = PR_TOLERANCE / EFF_TOLERANCE`` (0.5 % : 1.5
-points = 1/3, Moraal's reported accuracy class), then the ``BALANCE_STARTS`` (4) best distinct starts are
+points = 1/3, the in-map accuracy asked of a map model), then the ``BALANCE_STARTS`` (4) best distinct starts are
 refitted in one batch at every weight of ``w0 x BALANCE_FACTORS`` (0.25 ... 2) and the lane with the
 smallest ``max(PR RMS / PR_TOLERANCE, efficiency RMS / EFF_TOLERANCE)`` wins (the weight is chosen per map
 by a stated criterion, not tuned to one map). Measured on GT35V: it picks w = 0.236, 0.467 % / 1.54
@@ -105,7 +105,7 @@ SUCCESS_RTOL = 0.1
 #: Model I penalty grid: pressure ratios per line
 N_RATIO = 24
 #: weight of the efficiency residual (fraction) against the relative pressure-ratio error
-#: target tolerances of the two outputs (the acceptance class of Moraal's networks): their ratio is the
+#: target tolerances of the two outputs (the in-map accuracy asked of a map model): their ratio is the
 #: starting efficiency weight, their normalised errors are balanced by the default weight selection
 PR_TOLERANCE = SUCCESS_PR_RMS
 EFF_TOLERANCE = SUCCESS_EFF_RMS
