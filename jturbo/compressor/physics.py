@@ -254,6 +254,12 @@ def _upper_limit(family, params, scales):
     return limit
 
 
+def _ridge(params, data):
+    """Weak pull (``RIDGE``, relative to ``prior_scale``) towards the family's own fit: keeps J^T J regular."""
+    flat, _ = ravel_pytree(params)
+    return RIDGE * (flat - data["prior"]) / data["prior_scale"]
+
+
 @functools.lru_cache(maxsize=None)
 def _polish_flow_residual(family, direction: str):
     data_res = flow_residual(family, direction)
@@ -263,9 +269,7 @@ def _polish_flow_residual(family, direction: str):
         scales = data["scales"]
         pen = pressure_ratio_penalties(lambda s, q: family.pressure_ratio(params, scales, s, q), data["grid"],
                                        _upper_limit(family, params, scales))
-        flat, _ = ravel_pytree(flow_params)
-        ridge = RIDGE * (flat - data["prior"]) / data["prior_scale"]
-        return jnp.concatenate([data_res(flow_params, data), data["weight"] * pen, ridge])
+        return jnp.concatenate([data_res(flow_params, data), data["weight"] * pen, _ridge(flow_params, data)])
 
     return residual
 
@@ -279,9 +283,7 @@ def _polish_eff_residual(family):
         scales = data["scales"]
         pen = efficiency_penalties(lambda s, q: family.efficiency(params, scales, s, q), data["grid"],
                                    _upper_limit(family, params, scales))
-        flat, _ = ravel_pytree(eff_params)
-        ridge = RIDGE * (flat - data["prior"]) / data["prior_scale"]
-        return jnp.concatenate([data_res(eff_params, data), data["weight"] * pen, ridge])
+        return jnp.concatenate([data_res(eff_params, data), data["weight"] * pen, _ridge(eff_params, data)])
 
     return residual
 
