@@ -25,13 +25,12 @@ cells = [
         "from jturbo.compressor import mls as mls_module\n"
         "from jturbo.compressor.physics import DEFAULT_WEIGHT\n"
         "from jturbo.data import sample_path\n"
-        "from jturbo.lab.sanity import sanity_scores\n"
+        "from jturbo.lab.sanity import checks_for_items, sanity_scores\n"
         "from jturbo.plot import plot_compressor_map, plot_speed_lines, shade_extrapolated_region\n"
         "t_start = time.perf_counter()\n"
         "m = jturbo.read_map(sample_path())\n"
         "W = DEFAULT_WEIGHT\n"
-        "ITEMS = {'zero_flow_zero_speed': 1, 'stable_branch_monotone': 2, 'speed_line_crossings': 4,\n"
-        "         'efficiency_out_of_range': 5, 'c1_slope_jump': 6, 'pressure_ratio_bounded': 6, 'non_finite': 6}\n"
+        "ITEMS = checks_for_items(1, 2, 4, 5, 6)  # the checks of spec 02 §2.8 items 1, 2, 4, 5, 6\n"
         "print(m, '| physics weight', W)"),
     nbf.v4.new_markdown_cell(
         "## In-map error and §2.8 checks, plain and with physics penalties\n\n"

@@ -82,6 +82,17 @@ THRESHOLDS = {
     "pressure_ratio_bounded": 1.5,
     "non_finite": 0.0,
 }
+
+#: the requirement of spec 02 §2.8 (item number) that each check measures
+SPEC_ITEM = {"zero_flow_zero_speed": 1, "stable_branch_monotone": 2, "choke_flow_monotone": 3,
+             "speed_line_crossings": 4, "efficiency_out_of_range": 5, "c1_slope_jump": 6,
+             "pressure_ratio_bounded": 6, "non_finite": 6}
+
+
+def checks_for_items(*items: int) -> tuple[str, ...]:
+    """Names of the checks that measure the given spec 02 §2.8 items (in the order of ``THRESHOLDS``), e.g.
+    ``checks_for_items(1, 2, 4, 5, 6)`` for the acceptance of issues 4 and 5."""
+    return tuple(c for c in THRESHOLDS if SPEC_ITEM[c] in items)
 C1_ABS_TOL = 1e-3
 ZOOM_LEVELS = 3
 ZOOM_POINTS = 257

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import functools
-from pathlib import Path
 
 import jturbo
 from jturbo.io import read_map
+from testpaths import CANONICAL
 
-CANONICAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "maps" / "canonical"
 GT35V = CANONICAL / "gt35v_compressor.csv"
 
 

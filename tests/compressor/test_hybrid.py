@@ -12,11 +12,10 @@ from jturbo.compressor.canova import Canova
 from jturbo.compressor.hybrid import Hybrid, blend_weight, smoothstep5
 from jturbo.compressor.mls import MLS
 from jturbo.io import read_map
-from jturbo.lab.sanity import sanity_scores
+from jturbo.lab.sanity import checks_for_items, sanity_scores
 from testpaths import CANONICAL
 
-REQUIRED = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_crossings", "efficiency_out_of_range",
-            "c1_slope_jump", "pressure_ratio_bounded", "non_finite")
+REQUIRED = checks_for_items(1, 2, 4, 5, 6)  # spec 02 §2.8 items 1, 2, 4, 5, 6
 
 
 @pytest.fixture(scope="module")

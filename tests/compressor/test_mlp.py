@@ -19,11 +19,10 @@ from jturbo.api import in_map_metrics
 from jturbo.cli import main
 from jturbo.compressor import mlp, physics
 from jturbo.compressor.base import FamilyError
-from jturbo.lab.sanity import failed_checks, sanity_scores
+from jturbo.lab.sanity import checks_for_items, failed_checks, sanity_scores
 
 GT35V = CANONICAL / "gt35v_compressor.csv"
-ITEMS = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_crossings", "efficiency_out_of_range",
-         "c1_slope_jump", "pressure_ratio_bounded", "non_finite")
+ITEMS = checks_for_items(1, 2, 4, 5, 6)  # spec 02 §2.8 items 1, 2, 4, 5, 6
 
 
 def rms(fit, m):

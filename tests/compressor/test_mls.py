@@ -16,14 +16,13 @@ from jturbo.compressor import mls_kernel as K
 from jturbo.compressor.base import FamilyError
 from jturbo.compressor.mls import MLS, diagnostics, extrapolating
 from jturbo.io import read_map
-from jturbo.lab.sanity import sanity_scores
+from jturbo.lab.sanity import checks_for_items, sanity_scores
 from jturbo.maps import CompressorMap
 from testpaths import CANONICAL
 
 GT35V = CANONICAL / "gt35v_compressor.csv"
 #: spec 02 §2.8 items 1, 2, 4, 5, 6 as scored by jturbo.lab.sanity
-REQUIRED = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_crossings", "efficiency_out_of_range",
-            "c1_slope_jump", "pressure_ratio_bounded", "non_finite")
+REQUIRED = checks_for_items(1, 2, 4, 5, 6)  # spec 02 §2.8 items 1, 2, 4, 5, 6
 
 
 def rms(a) -> float:

@@ -21,13 +21,12 @@ import jturbo
 from jturbo.api import in_map_metrics
 from jturbo.compressor import physics
 from jturbo.compressor.base import AbstractCompressorFamily, FamilyError
-from jturbo.lab.sanity import failed_checks, sanity_scores
+from jturbo.lab.sanity import checks_for_items, failed_checks, sanity_scores
 from jturbo.maps import CompressorMap
 
 GT35V = CANONICAL / "gt35v_compressor.csv"
 #: the §2.8 items the acceptance names (1, 2, 4, 5, 6)
-ITEMS = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_crossings", "efficiency_out_of_range",
-         "c1_slope_jump", "pressure_ratio_bounded", "non_finite")
+ITEMS = checks_for_items(1, 2, 4, 5, 6)  # spec 02 §2.8 items 1, 2, 4, 5, 6
 
 
 def small_map() -> CompressorMap:

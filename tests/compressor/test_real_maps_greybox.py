@@ -12,11 +12,10 @@ from jturbo.api import in_map_metrics
 from jturbo.compressor import scales as sc
 from jturbo.compressor.mueller import line_coefficients
 from jturbo.lab.accuracy_table import accuracy_rows, markdown_table
-from jturbo.lab.sanity import sanity_scores
+from jturbo.lab.sanity import checks_for_items, sanity_scores
 
 #: the jturbo.lab.sanity checks that score spec 02 §2.8 items 1, 2, 4, 5, 6
-SANITY_ITEMS = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_crossings",
-                "efficiency_out_of_range", "c1_slope_jump", "pressure_ratio_bounded", "non_finite")
+SANITY_ITEMS = checks_for_items(1, 2, 4, 5, 6)  # spec 02 §2.8 items 1, 2, 4, 5, 6
 
 FAMILIES = ("canova", "canova_staged", "jensen_kristensen", "mueller")
 

@@ -3,27 +3,23 @@ extrapolation checks of spec 02 §2.8 through :mod:`jturbo.lab.sanity`."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from testpaths import CANONICAL, COMPRESSOR_MAPS
 
 from jturbo.compressor import CompressorFit, FamilyError, get_family
 from jturbo.compressor import zslm as zs
 from jturbo.compressor.reduced import reduced_speed, reference_flow
 from jturbo.compressor.scales import scales_for
 from jturbo.io import read_map
-from jturbo.lab.sanity import sanity_scores
+from jturbo.lab.sanity import checks_for_items, sanity_scores
 from jturbo.maps import CompressorMap, MapMeta
 
-CANONICAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "maps" / "canonical"
-COMPRESSOR_MAPS = sorted(p for p in CANONICAL.glob("*.csv") if "# kind: compressor" in p.read_text())
 META = MapMeta(kind="compressor", name="synthetic zslm", T_ref_K=298.0, p_ref_Pa=1e5, diameter_m=0.076)
 SPEEDS = np.linspace(5e4, 1.3e5, 6)
-SANITY_ITEMS = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_crossings",
-                "efficiency_out_of_range", "c1_slope_jump", "pressure_ratio_bounded", "non_finite")
+SANITY_ITEMS = checks_for_items(1, 2, 4, 5, 6)  # spec 02 §2.8 items 1, 2, 4, 5, 6
 
 
 def _scales():

@@ -159,3 +159,12 @@ def test_fit_without_efficiency_data_gets_no_efficiency_check(toy_map):
     assert "efficiency_out_of_range" not in rows
     assert rows["stable_branch_monotone"]["passed"] and rows["speed_line_crossings"]["passed"]
     assert "efficiency_out_of_range" in rows_of(toy_fit(), toy_map)
+
+
+def test_checks_name_the_spec_items_they_measure():
+    from jturbo.lab.sanity import SPEC_ITEM, checks_for_items
+
+    assert set(SPEC_ITEM) == set(THRESHOLDS)  # every check says which §2.8 item it measures
+    assert checks_for_items(3) == ("choke_flow_monotone",)
+    assert checks_for_items(1, 2, 4, 5, 6) == tuple(c for c in THRESHOLDS if c != "choke_flow_monotone")
+    assert checks_for_items(7) == ()  # item 7 (restriction below Pi = 1) has no check yet

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from testpaths import CANONICAL
 
-CANONICAL = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "maps" / "canonical"
 TURBOTOOLS = CANONICAL / "turbotools_fixed_turbine.csv"
 NPSS_TURBINES = sorted(CANONICAL.glob("npss_*_turbine.csv"))
