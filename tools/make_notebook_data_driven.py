@@ -75,10 +75,14 @@ cells = [
         "inner = loso[loso['interior']]\n"
         "print(f\"interior lines: RMS {np.sqrt(np.average(inner.rms_pct ** 2, weights=inner.n)):.2f} %\")"),
     nbf.v4.new_markdown_cell(
-        "## MLP multistart statistics (256 starts in one vmapped Levenberg-Marquardt batch)\n\n"
-        "Moraal needed many restarts; here every start is a lane of one batched solve. A start *succeeds* when "
-        "its final cost is within 10 % of the best start's; it is *acceptable* when its in-map errors meet the "
-        "acceptance tolerances."),
+        "## MLP multistart statistics (384 starts in one vmapped Levenberg-Marquardt program)\n\n"
+        "Moraal needed many restarts; here every start is a lane of one batched solve. The starts are spread "
+        "over 13 efficiency weights (about 30 each) and raced by successive halving (all starts a short step "
+        "budget, the best quarter and then the best sixteenth continue, the winner runs to convergence). A "
+        "start's score is max(PR RMS / 0.5 %, efficiency RMS / 1.5 points); it *succeeds* when its score is "
+        "within 10 % of the best start's; it is *acceptable* when its in-map errors meet the acceptance "
+        "tolerances. Costs are those at each start's own weight and step budget (the histogram mixes them; "
+        "the fully-run starts are counted separately)."),
     nbf.v4.new_code_cell(
         "def show_statistics(ax, name, st):\n"
         "    c = np.asarray(st['costs'], float)\n"
@@ -92,6 +96,8 @@ cells = [
         "          f\"({st['success_criterion']})\", '| acceptable fraction', round(st['acceptable_fraction'], 3),\n"
         "          f\"({st['acceptable_criterion']})\")\n"
         "    print('  cost quantiles', {k: float(f'{v:.3g}') for k, v in st['cost_quantiles'].items()})\n"
+        "    if 'success_fraction_fully_run' in st:\n"
+        "        print('  starts that ran every stage: success fraction', round(st['success_fraction_fully_run'], 3))\n"
         "\n"
         "st = mlp_module.multistart_statistics(fits['mlp', 0.0])\n"
         "fig, ax = plt.subplots(figsize=(6.5, 3.8))\n"

@@ -15,6 +15,11 @@ refused unless ``--force`` (then it is replaced, again by a rename). Progress go
 (efficiency errors in percentage points; non-finite numbers as ``null``). Without ``--json`` the
 ranking table is printed.
 
+On a machine with 2 or more cores one spawned process, started at once (it imports while this one
+fits), draws every second figure while this one draws the others. Families are not fitted in threads:
+two XLA:CPU executions running at once can deadlock on 2 cores (each batched LAPACK kernel waits for
+work it queued on the same 2-thread intra-op pool; seen with jaxlib 0.10.2).
+
 ``--workers N`` compares the families, and draws the figures, in N spawned processes
 (:mod:`jturbo.lab.parallel`; the results do not depend on it). The default is 1: each worker imports JAX
 and traces its families' solvers again, which measured slower than one process on the shared 2-core
@@ -150,6 +155,13 @@ def run(args) -> int:
     if workers < 1:
         raise JturboError(f"--workers must be >= 1, got {workers}")
     executor = make_executor(workers) if workers > 1 else None
+    # one figure process, started now (it imports while this process fits), draws half the figures
+    figure_pool = None
+    if executor is None and not args.no_figures and (os.cpu_count() or 1) >= 2:
+        from jturbo.lab.parallel import warm_up
+
+        figure_pool = make_executor(1)
+        figure_pool.submit(warm_up)
     tmp = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.tmp."))
     try:
         c = compare(m, families=args.families, protocols=args.protocols, direction=args.direction,
@@ -160,12 +172,14 @@ def run(args) -> int:
         with tqdm(total=n_fig, desc="figures", file=sys.stderr, leave=False, disable=n_fig == 0) as bar:
             write_report(c, tmp, figures=not args.no_figures, path=str(path),
                          command="jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None,
-                         progress=lambda name: bar.update(1), executor=executor)
+                         progress=lambda name: bar.update(1), executor=executor or figure_pool,
+                         share_figures=figure_pool is not None)
         os.chmod(tmp, 0o755 & ~_umask())
         _move_into_place(tmp, out)
     finally:
-        if executor is not None:
-            executor.shutdown(wait=True, cancel_futures=True)
+        for pool in (executor, figure_pool):
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     for f in c.failures:

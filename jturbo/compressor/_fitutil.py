@@ -1,7 +1,11 @@
 """Small fitting helpers shared by the ZSLM and ellipse families (padding, prior rows, degrees of freedom).
 
 - Padding: point arrays are padded to a bucket size (repeating the last point, masked by zero weights),
-  so that every map up to 256 points shares one compiled solver per residual.
+  so that maps of similar size share one compiled solver per residual: up to 64 points (small
+  turbocharger maps and every fold of them), up to 256, then x4 steps. The 64 bucket is worth its extra
+  compilation: a padded point costs a full residual row, and the orthogonal-distance residual of the
+  ellipse family runs a foot-point search per row (its 11 lab fits on the 51-point GT35V map: 0.9 s
+  with the 64 bucket, 5-6 s padded to 256).
 - Prior rows: a residual may end with ``flat(params) - centre``; their weights (dynamic data) hold a
   parameter (``HOLD_WEIGHT``) or add a weak ridge (``WEAK_PRIOR_WEIGHT``) that keeps J^T J regular.
 - Degrees of freedom: the engine counts every nonzero-weight residual. Prior rows are not data, and an
@@ -17,7 +21,7 @@ import dataclasses
 
 import numpy as np
 
-POINT_BUCKETS = (256, 1024, 4096, 16384, 65536)
+POINT_BUCKETS = (64, 256, 1024, 4096, 16384, 65536)
 HOLD_WEIGHT = 1e3
 WEAK_PRIOR_WEIGHT = 1e-5
 

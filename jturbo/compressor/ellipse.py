@@ -73,7 +73,8 @@ Fit (:meth:`Ellipse.fit`), staged:
 4. the efficiency parameters by least squares of the error in efficiency points.
 
 ``objective="direction"`` replaces step 3's orthogonal distance by the relative error of the variable
-the fit direction predicts. Every map up to 256 points shares one compiled solver per step.
+the fit direction predicts. Maps of similar size share one compiled solver per step (point buckets of
+:mod:`jturbo.compressor._fitutil`).
 """
 
 from __future__ import annotations

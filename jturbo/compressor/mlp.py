@@ -19,21 +19,25 @@ two outputs from ONE network. The pressure-ratio output is normalised by the cen
 
 so Pi -> 1 at standstill for every network (§2.8 item 1 holds by construction) and the first output is a
 head coefficient (spec 01 §1.4). These normalisations are fixed, data-derived maps, not coefficients. On
-GT35V (256 starts) they lowered the best in-map cost from 2.7e-3 (``Pi = 1 + (Pi_ref - 1) y_0``, flow by
-its largest mapped value, efficiency weight 1/3) to 9.9e-4 (efficiency weight 0.27). 3 neurons: 17
-coefficients, 4 (the default): 22 — Moraal's two networks. The efficiency residual is weighted by
-``efficiency_weight`` (one efficiency point weighs like ``efficiency_weight`` % of pressure-ratio error).
-The joint network trades the two errors off, so the weight decides where on that trade-off the fit lands.
-Default ``efficiency_weight=None``: **tolerance-balanced** (:meth:`CompressorMLP._balance_weight`): the
-multistart runs at the ratio of the target tolerances, ``w0 = PR_TOLERANCE / EFF_TOLERANCE`` (0.5 % : 1.5
-points = 1/3, the in-map accuracy asked of a map model), then the ``BALANCE_STARTS`` (4) best distinct starts are
-refitted in one batch at every weight of ``w0 x BALANCE_FACTORS`` (0.25 ... 2) and the lane with the
-smallest ``max(PR RMS / PR_TOLERANCE, efficiency RMS / EFF_TOLERANCE)`` wins (the weight is chosen per map
-by a stated criterion, not tuned to one map). Measured on GT35V: it picks w = 0.236, 0.467 % / 1.54
-points (the efficiency tolerance is missed by 0.04 points); the multistart at the fixed w0 alone gives
-0.59 % / 0.88 points; a full multistart at the fixed weight 0.27 (found by a sweep on GT35V, so not a
-default) reaches 0.48 % / 1.46 points: the refits from w0's best starts do not reach that basin. A number
-fixes the weight (no balancing).
+GT35V they lowered the best in-map cost from 2.7e-3 (``Pi = 1 + (Pi_ref - 1) y_0``, flow by its largest
+mapped value, efficiency weight 1/3) to 9.9e-4 (efficiency weight 0.27). 3 neurons: 17 coefficients, 4 (the
+default): 22 — Moraal's two networks.
+
+The efficiency residual is weighted by w (one efficiency point weighs like w % of pressure-ratio error). The
+joint network trades the two errors off, so w decides where on that trade-off the fit lands. Default
+``efficiency_weight=None``: **the starts are spread over weights** and the selection is by the acceptance
+tolerances, not by cost: start i is fitted at ``w_i = w0 WEIGHT_FACTORS[i mod 13]``, ``w0 = PR_TOLERANCE /
+EFF_TOLERANCE`` (0.5 % : 1.5 points = 1/3, the in-map accuracy asked of a map model) and ``WEIGHT_FACTORS =
+2^(k/4)``, k = -8 ... 4 (0.25 ... 2), so every weight gets its own ~30 starts; the winner is the start with
+the smallest **tolerance score** ``max(PR RMS / PR_TOLERANCE, efficiency RMS / EFF_TOLERANCE)`` (the weight
+is chosen per map by a stated criterion). A number fixes w for every start (selection by the same score).
+Measured on GT35V (51 points): w = 0.280, 0.486 % / 1.436 points, the same for seeds 0–5 (the previous
+procedure, a multistart at w0 and then its 4 best starts refitted at 13 weights, gave 0.467 % / 1.54 points:
+refits from w0's basins do not reach the basin the 0.28 starts find). No constant is fitted to GT35V: the
+weight grid is the previous procedure's (0.25 ... 2 x w0 in steps of 2^(1/4)); with 9 weights (0.5 ... 2) a
+PR-limited map such as the NASA HECC vaned diffuser lost 8 % in score. Other canonical maps (PR % /
+efficiency points): NASA HECC vaneless baseline 0.059 / 0.157, vaneless TD00 0.167 / 0.266, GSPy radcomp10
+2.92 / 1.70 (previous procedure 2.90 / 1.67), HECC vaned diffuser 3.03 / 2.02 (previous 3.03 / 2.03).
 
 **Model I** (:class:`CompressorMLPModel1`, ``mlp_model1``): flow from (speed, pressure ratio), one output,
 ``u = [2 N / N_ref - 1, 2 (Pi - 1) / (Pi_ref - 1) - 1]``, ``m = m_ref y_0`` (13 coefficients with 3
@@ -47,26 +51,52 @@ coefficients). A black box has no choke: ``flow_limits`` returns ``(0, c0 + c1 N
 speed and nonzero at standstill), so sanity grids and speed lines stop where the model is meant to be used.
 
 Fit: the residual is the relative error of the predicted variable (Pi for Model II, flow for Model I) at
-every mapped point, plus (Model II) ``efficiency_weight`` x the efficiency error in fractions. Multistart
-(:func:`jturbo.fitting.multistart`): ``n_starts`` (default 256) deterministic starts — start 0 the seeded
-Glorot-uniform initialisation, the others uniform in the Glorot ranges (biases b1 in +-1, b2 +-0.3 around
-the data mean) — solved by Levenberg–Marquardt as ONE vmapped batch (``method="adam"``: Adam (optax)
-through the engine). The lowest final cost wins (converged or stopped by ``max_steps``; the notes say which).
+every mapped point, plus (Model II) w x the efficiency error in fractions. Multistart (method ``"lm"``, the
+default): ``n_starts`` (default 384) deterministic starts — start 0 the seeded Glorot-uniform initialisation,
+the others uniform in the Glorot ranges (biases b1 in +-1, b2 +-0.3 around the data mean) — solved by the
+engine's Levenberg–Marquardt step (:mod:`jturbo.fitting.levenberg_marquardt`) in ONE vmapped, compiled
+program (:mod:`jturbo.compressor.mlp_lm`: analytic network Jacobian, ~8x cheaper than ``jacfwd``) with
+**successive halving**: all starts run ``max_steps / 8`` steps (default max_steps 240: 30); the quarter
+with the smallest tolerance score continues ``max_steps / 4`` more (60), the best sixteenth of the starts
+``5 max_steps / 8`` more (150), and the best of those alone up to ``FINAL_STEPS`` (3000) more, to
+convergence. Each continuing start keeps its LM state. Measured on GT35V (2-core CPU shared with other
+jobs, the previous procedure in the same conditions in brackets): warm 0.45 s at 384 starts (1.9 s at 64,
+4.8 s at 256), 0.11 s at 64; cold 5.5 s (9.2 s); one compiled program per (starts, point bucket, network),
+so the lab's 11 fits of a map share it (``jturbo compare`` of mlp alone: 5.6 s warm, before 21.7 s). With
+64 starts GT35V gives 0.451 % / 1.62 points: ~30 starts per weight are needed. Only 1 of the 384 starts
+reaches the winning basin (success 0.3 %, 4 % of the fully-run starts). Model I uses the same program with
+the score flow RMS / ``SUCCESS_FLOW_RMS`` (GT35V: 2.65 % flow RMS, 0.17 s warm, before 1.7 s).
+``method="adam"`` (Adam, optax) and ``penalised_multistart=True`` use the engine's
+:func:`jturbo.fitting.multistart` at the fixed weight w (w0 by default, no spreading), lowest final cost
+wins.
 
-Physics (``physics_weight > 0``): the ``POLISH_STARTS`` (8) lowest-cost distinct starts of the plain
-multistart are refitted in one batch with ``physics_weight`` x the virtual-point penalties added, on a grid
-of ``MLP_GRID_SPEEDS`` x ``MLP_GRID_FLOWS`` points (denser than the default: between grid speeds a network
-can still cross or rise); the lowest penalised cost wins. Model II uses penalties 1–6 of
-:func:`jturbo.compressor.physics.penalty_residuals` (the efficiency penalty is left out, see
-:func:`_penalties_ii`); Model I states the requirements through the Model I network (:func:`model1_penalties`).
-Penalising all 256 starts instead (``penalised_multistart=True``) costs ~40x the time; the statistics
-are then those of the penalised starts.
+Physics (``physics_weight > 0``): the ``POLISH_STARTS`` (4) best-scored distinct starts of the plain
+multistart (the winner first) are refitted in one batch (:func:`jturbo.fitting.fit_batch`, ``POLISH_STEPS``
+steps) at the winner's weight with ``physics_weight`` x the virtual-point penalties added, on a grid of
+``MLP_GRID_SPEEDS`` x ``MLP_GRID_FLOWS`` points (denser than the default: between grid speeds a network
+can still cross or rise); the lowest penalised cost wins and continues alone to convergence (the penalties'
+pressure ratio has an analytic derivative, :mod:`jturbo.compressor.mlp_polish`: half the cost of
+``jacfwd`` through the network at the ~4000 virtual points; GT35V physics fit 1.8 s warm, before 7.0 s).
+Model II uses penalties 1–6 of :func:`jturbo.compressor.physics.penalty_residuals` (the efficiency penalty
+is left out, see :func:`_penalties_ii`); Model I states the requirements through the Model I network
+(:func:`model1_penalties`). GT35V, physics_weight 3: 0.659 % / 1.01 points (plain 0.486 % / 1.436: PR
++0.17 points, efficiency -0.43), §2.8 items 1, 2, 4, 5, 6 pass on the 20 krpm–zero-flow grid; Model I
+4.03 % flow RMS. On the default sanity grid (from 10 % of the lowest speed) other maps can still fail
+item 2: NASA HECC vaneless baseline (the previous procedure too), GSPy radcomp10, vaneless TD00 on its top
+line (the previous procedure passed; 8 polish starts pass, at ~2.7x the physics fit's time). Penalising all
+starts instead (``penalised_multistart=True``) costs ~40x the time; the statistics are then those of the
+penalised starts.
 
-Statistics (:func:`multistart_statistics`): every start's final cost and in-map RMS; a start *succeeds*
-when its final cost is within ``SUCCESS_RTOL`` (10 %) of the best start's (it reached the best basin: Moraal's
-"acceptable" starts), and is *acceptable* when its in-map errors meet the acceptance tolerances (Model II:
-pressure-ratio RMS <= ``SUCCESS_PR_RMS`` = 0.5 % and efficiency RMS <= ``SUCCESS_EFF_RMS`` = 1.5 points;
-Model I: flow RMS <= ``SUCCESS_FLOW_RMS`` = 2 %).
+Statistics (:func:`multistart_statistics`): every start's state **when it stopped** — the end of the last
+halving stage it took part in (``stage``; ``n_steps``; ``fully_run``: it ran every batch stage, i.e. was
+among the best sixteenth) — with its final cost at its own weight (``costs``, ``weights``), tolerance score
+(``scores``) and in-map RMS. A start *succeeds* when its score is within ``SUCCESS_RTOL`` (10 %) of the best
+start's (it reached the best basin: Moraal's "acceptable" starts; a start stopped after stage 1 counts as
+not having succeeded unless it already had), and is *acceptable* when its in-map errors meet the
+acceptance tolerances (Model II: pressure-ratio RMS <= ``SUCCESS_PR_RMS`` = 0.5 % and efficiency RMS <=
+``SUCCESS_EFF_RMS`` = 1.5 points; Model I: flow RMS <= ``SUCCESS_FLOW_RMS`` = 2 %). ``cost_quantiles``
+are over all starts as they stopped (mixed budgets and weights), ``cost_quantiles_fully_run`` over the
+fully-run ones, ``score_quantiles`` over the (weight-independent) scores.
 A network has no meaningful parameter covariance (hidden-unit symmetries): standard errors are NaN.
 """
 
@@ -109,14 +139,22 @@ N_RATIO = 24
 #: starting efficiency weight, their normalised errors are balanced by the default weight selection
 PR_TOLERANCE = SUCCESS_PR_RMS
 EFF_TOLERANCE = SUCCESS_EFF_RMS
-#: weight balancing (module docstring): starts refitted, and the weights tried as multiples of w0
-BALANCE_STARTS = 4
-BALANCE_FACTORS = tuple(float(f) for f in np.geomspace(0.25, 2.0, 13))  # steps of 2^(1/4)
+#: the multistart's efficiency weights, multiples of w0 (module docstring): 0.25 ... 2 in steps of 2^(1/4)
+WEIGHT_FACTORS = tuple(float(2.0 ** (k / 4)) for k in range(-8, 5))
+#: successive halving (module docstring): the batch stages' steps as fractions of ``max_steps``, and the
+#: fraction of the starts that continues into stages 2 and 3
+HALVING_STEP_FRACTIONS = (1 / 8, 1 / 4, 5 / 8)
+HALVING_KEEP = (1 / 4, 1 / 16)
 #: efficiency floor of the output map (module docstring)
 EFF_FLOOR = 1e-9
 #: heat-capacity ratio of the head normalisation (air) and the floor of 1 + head (module docstring)
 GAMMA = 1.4
 HEAD_FLOOR = 1e-3
+
+
+def halving_steps(max_steps: int) -> tuple[int, ...]:
+    """Steps of the batch stages: ``max_steps`` split by ``HALVING_STEP_FRACTIONS`` (each >= 1)."""
+    return tuple(max(1, int(round(f * int(max_steps)))) for f in HALVING_STEP_FRACTIONS)
 
 
 def _act(name):
@@ -170,7 +208,7 @@ def _data_residual_ii(flow, data, activation):
     return jnp.concatenate([r_pr, r_eff])
 
 
-def _penalties_ii(flow, grid, activation):
+def _penalties_ii(flow, grid, activation, pr_fn=None):
     """Penalties 1–6 of :mod:`jturbo.compressor.physics` on the pressure ratio, plus a surge-branch start:
     ``relu(Pi(N, 0) - Pi(N, m_1)) / max(Pi, 1)`` with m_1 the first grid flow of each line, i.e. each line
     leaves zero flow flat or rising (spec 02 §2.7: zero derivative at the zero-flow build-up point), so
@@ -182,6 +220,8 @@ def _penalties_ii(flow, grid, activation):
     costs in-map efficiency error through the hidden neurons both outputs share."""
 
     def pr(s, q):
+        if pr_fn is not None:
+            return pr_fn(flow, s, q, activation)
         return pr_and_eff(flow, s, q, activation)[0]
 
     speeds, q = physics.grid_flows(grid)
@@ -209,6 +249,23 @@ def residual_ii_physics_tanh(flow, data):
 def residual_ii_physics_sigmoid(flow, data):
     return jnp.concatenate([_data_residual_ii(flow, data, "sigmoid"),
                             data["weight"] * _penalties_ii(flow, data["grid"], "sigmoid")])
+
+
+def _polish_residual_ii(flow, data, activation):
+    from jturbo.compressor.mlp_polish import pressure_ratio
+
+    return jnp.concatenate([_data_residual_ii(flow, data, activation),
+                            data["weight"] * _penalties_ii(flow, data["grid"], activation, pressure_ratio)])
+
+
+def residual_ii_polish_tanh(flow, data):
+    """:func:`residual_ii_physics_tanh` with the penalties' pressure ratio of :mod:`jturbo.compressor.mlp_polish`
+    (same values; analytic derivative in the network coefficients only, ``ref``/``line_end`` held fixed)."""
+    return _polish_residual_ii(flow, data, "tanh")
+
+
+def residual_ii_polish_sigmoid(flow, data):
+    return _polish_residual_ii(flow, data, "sigmoid")
 
 
 # ---- Model I kernels ------------------------------------------------------------------------------
@@ -293,6 +350,9 @@ _RESIDUALS = {
     ("I", False, "tanh"): residual_i_tanh, ("I", False, "sigmoid"): residual_i_sigmoid,
     ("I", True, "tanh"): residual_i_physics_tanh, ("I", True, "sigmoid"): residual_i_physics_sigmoid,
 }
+#: the residuals of the physics polish (coefficients free, ``ref``/``line_end`` fixed: analytic JVP for Model II)
+_POLISH_RESIDUALS = {**_RESIDUALS, ("II", True, "tanh"): residual_ii_polish_tanh,
+                     ("II", True, "sigmoid"): residual_ii_polish_sigmoid}
 
 
 # ---- set-up helpers -------------------------------------------------------------------------------
@@ -337,19 +397,19 @@ class CompressorMLP(AbstractCompressorFamily):
     plain network; > 0: the physics penalties of :mod:`jturbo.compressor.physics`), ``penalised_multistart``
     (with penalties: False (default) polishes the plain multistart's best starts; True penalises every
     start, ~40x slower, for statistics of penalised starts), ``efficiency_weight``, ``method`` (``"lm"`` or
-    ``"adam"``), ``max_steps`` (per start; Adam needs thousands), ``rtol`` (relative cost decrease that ends
-    a start).
+    ``"adam"``), ``max_steps`` (LM: the batch steps of a start that runs every halving stage, split 1:2:5
+    over the stages; Adam: per start, it needs thousands), ``rtol`` (relative cost decrease that ends a start).
     """
 
     hidden: int = 4
     activation: str = "tanh"
-    n_starts: int = 256
+    n_starts: int = 384
     seed: int = 0
     physics_weight: float = 0.0
     penalised_multistart: bool = False
     efficiency_weight: float | None = None
     method: str = "lm"
-    max_steps: int = 300
+    max_steps: int = 240
     rtol: float = 1e-5
 
     name: ClassVar[str] = "mlp"
@@ -358,8 +418,9 @@ class CompressorMLP(AbstractCompressorFamily):
     native_physics: ClassVar[bool] = True
     n_outputs: ClassVar[int] = 2
     description: ClassVar[str] = ("MLP (Moraal M38-M39): (speed, flow) -> (pressure ratio, efficiency) in one "
-                                  "tanh network, multistart of 256 starts in one vmapped LM batch, optional "
-                                  "physics penalties on virtual points")
+                                  "tanh network, multistart of 384 starts over 13 efficiency weights in one "
+                                  "compiled LM program with successive halving, optional physics penalties on "
+                                  "virtual points")
 
     def __post_init__(self):
         if not 1 <= int(self.hidden) <= 16:
@@ -431,53 +492,69 @@ class CompressorMLP(AbstractCompressorFamily):
     def _grid(self, m):
         return physics.virtual_grid(m, None, n_speeds=MLP_GRID_SPEEDS, n_flow=MLP_GRID_FLOWS)
 
-    def _balance_weight(self, m, data, summary, costs, w0, free, lsq):
-        """Tolerance-balanced efficiency weight (module docstring): the ``BALANCE_STARTS`` best distinct starts
-        refitted at every weight ``w0 x BALANCE_FACTORS`` in one batch; the lane with the smallest
-        ``max(PR RMS / PR_TOLERANCE, eff RMS / EFF_TOLERANCE)`` wins. Returns (result, weight, info)."""
+    def _theta_bounds(self, p0: dict) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`start_bounds` of the coefficients as flat vectors (:mod:`jturbo.compressor.mlp_lm` layout)."""
+        from jturbo.compressor.mlp_lm import join
+
+        net = p0["flow"]
+
+        def flat(b):
+            return join({k: np.broadcast_to(np.asarray(b[k], float), np.shape(net[k]))
+                         for k in ("W1", "W2", "b1", "b2")})
+
+        lo, hi = self.start_bounds(p0)
+        return flat(lo), flat(hi)
+
+    def _search(self, m, direction, p0, free, n_starts, max_steps, rtol, eff_w, spread):
+        """The halving multistart (module docstring). Returns (winner FitResult, winner's weight, statistics)."""
+        from jturbo.compressor import mlp_lm, mlp_search
+
+        flow0 = p0["flow"]
+        lo, hi = self._theta_bounds(p0)
+        X0 = mlp_search.make_starts(mlp_lm.join(flow0), lo, hi, n_starts, int(self.seed))
+        factors = np.asarray(WEIGHT_FACTORS if spread else (1.0,), float)
+        lane_w = eff_w * factors[np.arange(n_starts) % factors.size]
+        U, aux = mlp_search.point_data(m, direction, flow0, {"pr": PR_TOLERANCE, "eff": EFF_TOLERANCE,
+                                                             "flow": SUCCESS_FLOW_RMS})
+        stages = mlp_search.stages_for(n_starts, halving_steps(max_steps), HALVING_KEEP, FINAL_STEPS)
+        shape = (2, int(self.hidden), self.n_outputs)
+        lanes = mlp_search.halving_search(direction, shape, self.activation, X0, U, aux, lane_w, stages, rtol)
+        k = int(lanes["final"][0])
+
+        def params_of(i):
+            net = mlp_lm.split(np.asarray(lanes["x"][i], float), *shape)
+            return dict({key: np.asarray(v, float) for key, v in net.items()}, ref=np.asarray(flow0["ref"], float),
+                        line_end=np.asarray(flow0["line_end"], float))
+
+        n_eff = m.n_points + (int(aux["n_eff"]) if direction == "II" else 0)
+        best = mlp_search.fit_result(params_of(k), free, lanes["x"][k], float(lanes["cost"][k]),
+                                     lanes["residuals"][k], int(lanes["n_steps"][k]),
+                                     int(lanes["termination_code"][k]), n_eff, lanes["timings"])
+        stats = _halving_statistics(lanes, m, direction, direction == "II" and aux.get("n_eff", 0) > 0, lane_w,
+                                    stages)
+        stats["best_start_params"] = params_of(k)
+        if spread:
+            stats["balance"] = _weight_table(stats, float(lane_w[k]))
+        order = [int(i) for i in np.argsort(np.where(np.isfinite(lanes["score"]), lanes["score"], np.inf))]
+        order = [k] + [i for i in order if i != k]  # the winner first
+        ranked = _distinct_best_scores(lanes["score"], order, POLISH_STARTS)
+        stats["_ranked"] = (ranked, [params_of(i) for i in ranked])
+        return best, float(lane_w[k]), stats
+
+    def _physics_polish(self, m, data, starts, weight, direction, free, lsq):
+        """The ``starts`` (the plain multistart's ``POLISH_STARTS`` best distinct starts, winner first),
+        refitted with the physics penalties in one batch (``fit_batch``); the lowest penalised cost wins."""
         from jturbo.fitting import fit_batch
 
-        picked = _distinct_best(costs, BALANCE_STARTS)
-        weights = [w0 * f for f in BALANCE_FACTORS]
-        lanes = [(i, w) for w in weights for i in picked]
-        p_batch = jax.tree_util.tree_map(lambda *a: np.stack(a), *[summary.batch[i].params for i, _ in lanes])
-        d_batch = {k: np.stack([np.asarray(_padded(m, w)[k]) for _, w in lanes]) for k in data}
-        batch = fit_batch(_RESIDUALS[("II", False, self.activation)], p_batch, d_batch, free=free,
-                          method=self.method, max_steps=self.max_steps, covariance=False, **lsq)
-        n, size = m.n_points, len(np.asarray(data["w"]))
-        res = np.asarray(batch.residuals, float)
-        eff_mask = np.asarray(m.efficiency) > 0
-        pr_rms = np.sqrt(np.mean(res[:, :n] ** 2, axis=1))
-        lane_w = np.array([w for _, w in lanes])
-        eff_rms = np.sqrt(np.mean((res[:, size: size + n][:, eff_mask] / lane_w[:, None]) ** 2, axis=1))
-        score = np.maximum(pr_rms / PR_TOLERANCE, eff_rms / EFF_TOLERANCE)
-        score = np.where(np.isfinite(score) & np.isfinite(np.asarray(batch.cost, float)), score, np.inf)
-        k = int(np.argmin(score))
-        info = {"weights": lane_w, "starts": np.array([i for i, _ in lanes]), "costs": np.asarray(batch.cost, float),
-                "pr_rms_pct": 100.0 * pr_rms,
-                "eff_rms_pts": 100.0 * eff_rms, "score": score, "best": k, "weight": float(lane_w[k]),
-                "criterion": f"min max(PR RMS / {100 * PR_TOLERANCE:g} %, efficiency RMS / "
-                             f"{100 * EFF_TOLERANCE:g} points)", "timings": dict(batch.timings)}
-        return batch[k], float(lane_w[k]), info
-
-    def _physics_polish(self, m, data, summary, costs, weight, direction, free, lsq, first=None):
-        """The ``POLISH_STARTS`` lowest-cost distinct starts of the plain multistart, refitted with the
-        physics penalties in one batch (``fit_batch``); the lowest penalised cost wins."""
-        from jturbo.fitting import fit_batch
-
-        picked = _distinct_best(costs, POLISH_STARTS)
-        starts = [summary.batch[i].params for i in picked]
-        if first is not None:  # the weight-balanced winner replaces the first lane
-            starts[0] = first
         p_batch = jax.tree_util.tree_map(lambda *a: np.stack(a), *starts)
         data = dict(data, grid=self._grid(m), weight=jnp.asarray(weight))
-        batch = fit_batch(_RESIDUALS[(direction, True, self.activation)], p_batch, data, data_in_axes=None,
-                          free=free, method=self.method, max_steps=POLISH_STEPS, covariance=False, **lsq)
+        batch = fit_batch(_POLISH_RESIDUALS[(direction, True, self.activation)], p_batch, data, data_in_axes=None,
+                          free=free, method="lm", max_steps=POLISH_STEPS, covariance=False, **lsq)
         pc = np.where(np.isfinite(batch.cost), batch.cost, np.inf)
         k = int(np.argmin(pc))
         n_data = 2 * len(np.asarray(data["w"])) if direction == "II" else len(np.asarray(data["w"]))
         res = np.asarray(batch.residuals, float)
-        info = {"starts": picked, "costs": np.asarray(batch.cost, float),
+        info = {"costs": np.asarray(batch.cost, float),
                 "penalty_costs": 0.5 * np.sum(res[:, n_data:] ** 2, axis=1),
                 "converged": np.asarray(batch.converged, bool), "best": k, "weight": weight,
                 "timings": dict(batch.timings)}
@@ -494,44 +571,56 @@ class CompressorMLP(AbstractCompressorFamily):
         if not (np.isfinite(weight) and weight >= 0.0):
             raise FamilyError(f"{self.name}: physics_weight must be a finite number >= 0, got {physics_weight!r}")
         n_starts = int(self.n_starts if n_starts is None else n_starts)
+        if n_starts < 1:
+            raise FamilyError(f"{self.name}: n_starts must be >= 1, got {n_starts!r}")
         default_steps = self.max_steps if self.method == "lm" else max(self.max_steps, 3000)
         max_steps = int(default_steps if max_steps is None else max_steps)
         scales, nominal = scales_for(m)
         notes = []
-        if self.n_outputs == 2 and (m.efficiency is None or not np.any(np.asarray(m.efficiency) > 0)):
-            notes.append(f"{self.name}: no efficiency data; the efficiency output is unconstrained by data")
         has_eff = self.n_outputs == 2 and m.efficiency is not None and bool(np.any(np.asarray(m.efficiency) > 0))
-        balance = self.efficiency_weight is None and has_eff and direction == "II"
+        if self.n_outputs == 2 and not has_eff:
+            notes.append(f"{self.name}: no efficiency data; the efficiency output is unconstrained by data")
+        spread = self.efficiency_weight is None and has_eff and direction == "II"
         eff_w = PR_TOLERANCE / EFF_TOLERANCE if self.efficiency_weight is None else float(self.efficiency_weight)
-        data = {k: jnp.asarray(v) for k, v in _padded(m, eff_w).items()}
         penalised = weight > 0.0
         p0 = self.init_params(m, scales)
         free = self.free_mask(p0["flow"])
         lsq.setdefault("rtol", self.rtol)
         all_penalised = penalised and bool(self.penalised_multistart)
-        data_ms = dict(data, grid=self._grid(m), weight=jnp.asarray(weight)) if all_penalised else data
-        best, summary = multistart(_RESIDUALS[(direction, all_penalised, self.activation)], p0["flow"], data_ms,
-                                   n_starts=n_starts, seed=int(self.seed), bounds=self.start_bounds(p0), free=free,
-                                   method=self.method, max_steps=max_steps, covariance=False, **lsq)
-        costs = np.where(np.isfinite(summary.costs), summary.costs, np.inf)
-        if np.isfinite(costs).any() and costs.min() < costs[summary.best_index]:
-            # the engine prefers converged starts; a network start stopped by max_steps at a lower cost wins
-            summary.best_index = int(np.argmin(costs))
-            best = summary.batch[summary.best_index]
-        stats = _statistics(summary, m, direction, self.n_outputs == 2 and m.efficiency is not None,
-                            eff_w)
-        stats["penalised_multistart"] = all_penalised
-        stats["efficiency_weight_start"] = eff_w
-        stats["best_start_params"] = jax.tree_util.tree_map(lambda a: np.asarray(a, float), best.params)
-        if balance and not all_penalised:
-            best, eff_w, stats["balance"] = self._balance_weight(m, data, summary, costs, eff_w, free, lsq)
+        if self.method == "lm" and not all_penalised:
+            best, eff_w, stats = self._search(m, direction, p0, free, n_starts, max_steps, float(lsq["rtol"]),
+                                              eff_w, spread)
+            ranked_idx, ranked = stats.pop("_ranked")
+            stats["penalised_multistart"] = False
             data = {k: jnp.asarray(v) for k, v in _padded(m, eff_w).items()}
+        else:
+            # Adam, or every start penalised: the engine's multistart at the fixed weight (no spreading)
+            spread = False
+            data = {k: jnp.asarray(v) for k, v in _padded(m, eff_w).items()}
+            data_ms = dict(data, grid=self._grid(m), weight=jnp.asarray(weight)) if all_penalised else data
+            best, summary = multistart(_RESIDUALS[(direction, all_penalised, self.activation)], p0["flow"], data_ms,
+                                       n_starts=n_starts, seed=int(self.seed), bounds=self.start_bounds(p0),
+                                       free=free, method=self.method, max_steps=max_steps, covariance=False, **lsq)
+            costs = np.where(np.isfinite(summary.costs), summary.costs, np.inf)
+            if np.isfinite(costs).any() and costs.min() < costs[summary.best_index]:
+                # the engine prefers converged starts; a network start stopped by max_steps at a lower cost wins
+                summary.best_index = int(np.argmin(costs))
+                best = summary.batch[summary.best_index]
+            stats = _statistics(summary, m, direction, has_eff, eff_w)
+            stats["penalised_multistart"] = all_penalised
+            stats["best_start_params"] = jax.tree_util.tree_map(lambda a: np.asarray(a, float), best.params)
+            ranked_idx = _distinct_best(costs, POLISH_STARTS)
+            ranked = [summary.batch[i].params for i in ranked_idx]
+        stats["efficiency_weight_start"] = PR_TOLERANCE / EFF_TOLERANCE if self.efficiency_weight is None \
+            else float(self.efficiency_weight)
         stats["efficiency_weight"] = eff_w
         if penalised:
             if not all_penalised:
-                best, stats["physics"] = self._physics_polish(m, data, summary, costs, weight, direction, free, lsq,
-                                                              first=best.params if "balance" in stats else None)
-            residual, data = _RESIDUALS[(direction, True, self.activation)], dict(
+                starts = [best.params] + list(ranked[1:])
+                best, stats["physics"] = self._physics_polish(m, data, starts, weight, direction, free, lsq)
+                stats["physics"]["starts"] = [stats["best_index"]] + [int(i) for i in ranked_idx[1:]]
+            table = _RESIDUALS if all_penalised else _POLISH_RESIDUALS
+            residual, data = table[(direction, True, self.activation)], dict(
                 data, grid=self._grid(m), weight=jnp.asarray(weight))
         else:
             residual = _RESIDUALS[(direction, False, self.activation)]
@@ -548,17 +637,17 @@ class CompressorMLP(AbstractCompressorFamily):
                      f"{stats['cost_quantiles']['median']:.4g}; {stats['success_fraction']:.1%} succeed "
                      f"({stats['success_criterion']}), {stats['acceptable_fraction']:.1%} acceptable "
                      f"({stats['acceptable_criterion']}), {stats['converged_fraction']:.1%} converged")
-        if "balance" in stats:
-            b = stats["balance"]
-            notes.append(f"{self.name}: efficiency weight {eff_w:.3g} chosen from {len(BALANCE_FACTORS)} weights "
-                         f"({b['criterion']}; multistart at {stats['efficiency_weight_start']:.3g})")
+        if spread:
+            n_w = np.unique(stats["weights"]).size
+            notes.append(f"{self.name}: efficiency weight {eff_w:.3g} chosen from {n_w} weights "
+                         f"({stats['selection_criterion']}; weights {stats['efficiency_weight_start']:.3g} x "
+                         f"{WEIGHT_FACTORS[0]:.3g} ... {WEIGHT_FACTORS[-1]:.3g})")
         if penalised:
             notes.append(f"{self.name}: physics penalties (spec 02 §2.8) on virtual points, physics_weight = {weight:g}")
         if not bool(best.converged):
             notes.append(f"{self.name}: the best start did NOT converge ({best.termination}: {best.message})")
         fit = MLPFit(self, params, scales, direction, {"flow": best}, nominal, notes=notes, map_name=m.meta.name,
-                     param_std=nan, efficiency_fitted=self.n_outputs == 2 and m.efficiency is not None
-                     and bool(np.any(np.asarray(m.efficiency) > 0)), multistart=stats)
+                     param_std=nan, efficiency_fitted=has_eff, multistart=stats)
         if nominal:
             fit.notes.insert(0, "nominal scales used (map lacks them): " + ", ".join(nominal))
         return fit
@@ -662,17 +751,123 @@ def _statistics(summary, m: CompressorMap, direction: str, with_eff: bool, effic
     }
 
 
+def _distinct_best_scores(scores, order, k: int) -> list[int]:
+    """The first ``k`` lanes of ``order`` (best score first) whose scores differ by more than 1e-6 relative."""
+    picked: list[int] = []
+    for i in order:
+        if not np.isfinite(scores[i]):
+            break
+        if all(abs(scores[i] - scores[j]) > 1e-6 * scores[j] for j in picked):
+            picked.append(int(i))
+        if len(picked) == k:
+            break
+    picked = picked or [int(order[0])]
+    return picked + [picked[-1]] * (k - len(picked))
+
+
+def _weight_table(stats: dict, chosen: float) -> dict:
+    """Per efficiency weight of the spread multistart: its best start (by score) and that start's errors."""
+    weights = np.unique(stats["weights"])
+    best = []
+    for w in weights:
+        idx = np.flatnonzero(stats["weights"] == w)
+        sc = np.where(np.isfinite(stats["scores"][idx]), stats["scores"][idx], np.inf)
+        best.append(int(idx[np.argmin(sc)]))
+    best = np.asarray(best, int)
+    return {"weights": weights, "best_start": best, "score": stats["scores"][best],
+            "pr_rms_pct": stats["rms_main_pct"][best], "eff_rms_pct": stats["rms_efficiency_pct"][best],
+            "weight": chosen, "criterion": stats["selection_criterion"]}
+
+
+def _halving_statistics(lanes: dict, m: CompressorMap, direction: str, with_eff: bool, lane_w, stages) -> dict:
+    """Statistics of the halving multistart (see :func:`multistart_statistics`)."""
+    n = m.n_points
+    res = np.asarray(lanes["residuals"], float)
+    costs = np.asarray(lanes["cost"], float)
+    scores = np.asarray(lanes["score"], float)
+    finite = np.isfinite(costs) & np.isfinite(scores)
+    rms_main = np.sqrt(np.mean(res[:, :n] ** 2, axis=1))
+    rms_eff = np.full(costs.size, np.nan)
+    if direction == "II":
+        crit = f"pressure-ratio RMS <= {100 * SUCCESS_PR_RMS:g} %"
+        acceptable = rms_main <= SUCCESS_PR_RMS
+        if with_eff:
+            size = res.shape[1] // 2
+            eff_mask = np.asarray(m.efficiency) > 0
+            e = res[:, size: size + n][:, eff_mask] / np.asarray(lane_w, float)[:, None]
+            rms_eff = np.sqrt(np.mean(e**2, axis=1))
+            acceptable &= rms_eff <= SUCCESS_EFF_RMS
+            crit += f" and efficiency RMS <= {100 * SUCCESS_EFF_RMS:g} points"
+        sel = (f"min max(PR RMS / {100 * PR_TOLERANCE:g} %, efficiency RMS / {100 * EFF_TOLERANCE:g} points)"
+               if with_eff else f"min PR RMS / {100 * PR_TOLERANCE:g} %")
+    else:
+        crit = f"flow RMS <= {100 * SUCCESS_FLOW_RMS:g} %"
+        acceptable = rms_main <= SUCCESS_FLOW_RMS
+        sel = f"min flow RMS / {100 * SUCCESS_FLOW_RMS:g} %"
+    acceptable &= finite
+    best = float(np.min(scores[finite])) if finite.any() else np.nan
+    success = finite & (scores <= (1.0 + SUCCESS_RTOL) * best)
+    stage = np.asarray(lanes["stage"], int)
+    fully = stage >= len(stages) - 2  # ran every batch stage
+    from jturbo.fitting import termination
+
+    conv = np.isin(np.asarray(lanes["termination_code"]), termination.CONVERGED)
+
+    def quantiles(v):
+        v = v[np.isfinite(v)]
+        q = np.quantile(v, [0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 1.0]) if v.size else np.full(7, np.nan)
+        return dict(zip(("min", "p10", "p25", "median", "p75", "p90", "max"), q.tolist()))
+
+    return {
+        "n_starts": int(costs.size),
+        "costs": costs,
+        "scores": scores,
+        "weights": np.asarray(lane_w, float),
+        "n_steps": np.asarray(lanes["n_steps"], int),
+        "stage": stage,
+        "fully_run": fully,
+        "stages": [tuple(int(x) for x in s) for s in stages],
+        "converged": conv,
+        "rms_main_pct": 100.0 * rms_main,
+        "rms_efficiency_pct": 100.0 * rms_eff,
+        "converged_fraction": float(np.mean(conv)),
+        "success": success,
+        "success_fraction": float(np.mean(success)),
+        "success_fraction_fully_run": float(np.mean(success[fully])),
+        "success_criterion": f"tolerance score within {100 * SUCCESS_RTOL:g} % of the best start's",
+        "acceptable": acceptable,
+        "acceptable_fraction": float(np.mean(acceptable)),
+        "acceptable_criterion": crit,
+        "selection_criterion": sel,
+        "cost_quantiles": quantiles(costs),
+        "cost_quantiles_fully_run": quantiles(costs[fully]),
+        "score_quantiles": quantiles(scores),
+        "best_index": int(np.asarray(lanes["final"])[0]),
+        "timings": dict(lanes["timings"]),
+    }
+
+
 def multistart_statistics(fit_or_map, family: str = "mlp", **options) -> dict:
     """The multistart statistics of an MLP fit (or of a fresh fit of the map ``fit_or_map``).
 
-    Returns ``{"n_starts", "costs" (every start's final cost), "converged" (per start), "rms_main_pct"
-    (per start: in-map RMS of the predicted variable, %), "rms_efficiency_pct" (points; NaN without
-    efficiency), "converged_fraction", "success" / "success_fraction" / "success_criterion" (final cost within
-    ``SUCCESS_RTOL`` of the best), "acceptable" / "acceptable_fraction" / "acceptable_criterion" (in-map RMS
-    within the acceptance tolerances), "cost_quantiles" (min, p10, p25, median, p75, p90, max),
-    "best_index", "best_start_params" (the winning start's parameters as the batch left them, before it
-    continued alone), "penalised_multistart", "timings"}``, and with ``physics_weight > 0`` also ``"physics"``: ``{"starts" (the
-    polished start indices), "costs", "penalty_costs", "converged", "best", "weight", "timings"}``.
+    Default (halving) multistart, per start (arrays of ``n_starts``), each as the start stopped (module
+    docstring): ``"costs"`` (final cost at its own weight), ``"scores"`` (tolerance score), ``"weights"``
+    (efficiency weight), ``"n_steps"``, ``"stage"`` (last halving stage it ran in), ``"fully_run"`` (ran every
+    batch stage), ``"converged"``, ``"rms_main_pct"`` (in-map RMS of the predicted variable, %),
+    ``"rms_efficiency_pct"`` (points; NaN without efficiency), ``"success"`` (score within ``SUCCESS_RTOL``
+    of the best), ``"acceptable"`` (in-map RMS within the acceptance tolerances); and ``"n_starts"``,
+    ``"stages"`` ((lanes, steps) per stage), ``"converged_fraction"``, ``"success_fraction"``,
+    ``"success_fraction_fully_run"``, ``"success_criterion"``, ``"acceptable_fraction"``,
+    ``"acceptable_criterion"``, ``"selection_criterion"``, ``"cost_quantiles"`` (min, p10, p25, median, p75,
+    p90, max over all starts), ``"cost_quantiles_fully_run"``, ``"score_quantiles"``, ``"best_index"``,
+    ``"best_start_params"`` (the winner's parameters as the multistart left it), ``"efficiency_weight_start"``
+    (w0 or the fixed weight), ``"efficiency_weight"`` (the winner's), ``"penalised_multistart"``,
+    ``"timings"``; with the weights spread also ``"balance"``: per weight (``"weights"``) its best start
+    (``"best_start"``, ``"score"``, ``"pr_rms_pct"``, ``"eff_rms_pct"``), the chosen ``"weight"`` and the
+    ``"criterion"``. The engine multistart (``method="adam"`` or ``penalised_multistart=True``) gives the
+    same keys where they apply (no ``scores``/``weights``/``stage``; success: final cost within 10 % of the
+    best). With ``physics_weight > 0`` also ``"physics"``: ``{"starts" (the polished start ranks),
+    "costs", "penalty_costs", "converged", "best", "weight", "timings"}``.
     """
     if isinstance(fit_or_map, MLPFit):
         return fit_or_map.multistart

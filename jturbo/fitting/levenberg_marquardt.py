@@ -185,6 +185,17 @@ class DenseOps:
         keep = self.linear_solver == "qr"
         return 0.5 * rr, DenseNormal(A, g, J if keep else None, r if keep else None)
 
+    def normal_shape(self, x, args):
+        """Shapes of :meth:`linearize`'s normal data without tracing the Jacobian (``lm_init`` needs only
+        shapes: tracing the residual and its Jacobian once more just for them doubled the trace time)."""
+        n = x.shape[0]
+        f64 = jnp.float64
+        if self.linear_solver != "qr":
+            return DenseNormal(jax.ShapeDtypeStruct((n, n), f64), jax.ShapeDtypeStruct((n,), f64))
+        m = jax.eval_shape(self.fun, x, args).shape[0]
+        return DenseNormal(jax.ShapeDtypeStruct((n, n), f64), jax.ShapeDtypeStruct((n,), f64),
+                           jax.ShapeDtypeStruct((m, n), f64), jax.ShapeDtypeStruct((m,), f64))
+
     @staticmethod
     def gradient(N: DenseNormal):
         return N.g
@@ -241,7 +252,8 @@ def lm_init(ops, x0, args, options: LMOptions) -> LMState:
     step), so their code is emitted once, inside the loop: this roughly halves the compiled program.
     """
     x0 = jnp.asarray(x0, jnp.float64)
-    N_shape = jax.eval_shape(lambda x: ops.linearize(x, args)[1], x0)
+    shape_of = getattr(ops, "normal_shape", None)
+    N_shape = shape_of(x0, args) if shape_of is not None else jax.eval_shape(lambda x: ops.linearize(x, args)[1], x0)
     N0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), N_shape)
     n = x0.shape[0]
     code = jnp.asarray(T.RUNNING, jnp.int32)

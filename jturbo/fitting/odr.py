@@ -83,6 +83,13 @@ class OdrOps:
         cost = 0.5 * (jnp.dot(ry, ry) + jnp.sum(dt * dt))
         return cost, OdrNormal(A, b, ry, gz, gd)
 
+    def normal_shape(self, x, args):
+        """Shapes of :meth:`linearize`'s normal data, known from (n, p, d) without tracing it."""
+        f = jnp.float64
+        n, p, d = self.n, self.p, self.d
+        S = jax.ShapeDtypeStruct
+        return OdrNormal(S((n, p), f), S((n, d), f), S((n,), f), S((p,), f), S((n, d), f))
+
     @staticmethod
     def gradient(N: OdrNormal):
         return jnp.concatenate([N.gz, N.gd.ravel()])

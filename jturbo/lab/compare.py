@@ -83,10 +83,11 @@ class FamilyEntry:
 
 #: options the lab gives the registry families it builds by name (recorded in ``Comparison.settings``;
 #: families passed as objects are used as they are). The lab fits every family 11 times (in_map, the drop
-#: protocols and one fit per left-out line), so the MLPs run 64 multistart starts per fit instead of their
-#: default 256: on GT35V ~27 % (Model II) and ~7 % (Model I) of the starts reach the best basin, so 64
-#: starts miss it with probability ~1e-9 and ~1 %.
-LAB_FAMILY_OPTIONS: dict[str, dict] = {"mlp": {"n_starts": 64}, "mlp_model1": {"n_starts": 64}}
+#: protocols and one fit per left-out line), so the Model I MLP runs 64 multistart starts per fit instead
+#: of its default 384 (~7 % of its starts reach the best basin on GT35V: 64 starts miss it with
+#: probability ~1 %). The Model II MLP keeps its default: its weight-spread multistart needs ~30 starts
+#: per efficiency weight (64 starts give 0.45 % / 1.62 points in-map on GT35V instead of 0.49 % / 1.44).
+LAB_FAMILY_OPTIONS: dict[str, dict] = {"mlp_model1": {"n_starts": 64}}
 
 
 def registered_families(kind: str) -> list[str]:

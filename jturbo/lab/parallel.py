@@ -133,8 +133,48 @@ def _render(c, name: str, folder: str, dpi: float) -> str:
     return name
 
 
-def render_figures(c, folder, names, *, executor: ProcessPoolExecutor, dpi: float, progress=None) -> list[Path]:
-    """Render the named figures of :func:`jturbo.lab.figures.figure_names` on ``executor``."""
+def _render_many(c, names, folder: str, dpi: float) -> list[str]:
+    return [_render(c, n, folder, dpi) for n in names]
+
+
+def warm_up() -> bool:
+    """A no-op task that makes a fresh worker import matplotlib and the figure code (submit it early:
+    the worker then starts while this process is still fitting)."""
+    import matplotlib.figure  # noqa: F401
+
+    from jturbo.lab import figures  # noqa: F401
+
+    return True
+
+
+def render_figures(c, folder, names, *, executor: ProcessPoolExecutor, dpi: float, progress=None,
+                   share: bool = False) -> list[Path]:
+    """Render the named figures of :func:`jturbo.lab.figures.figure_names` on ``executor``.
+
+    ``share=True``: this process renders every second figure itself while the pool renders the others
+    as ONE task (the comparison is pickled once): with a one-worker pool, two cores draw at once.
+    """
+    if share:
+        from concurrent.futures.process import BrokenProcessPool
+
+        remote, local = list(names[0::2]), list(names[1::2])  # names come costliest first
+        try:
+            future = executor.submit(_render_many, c, remote, str(folder), dpi) if remote else None
+        except BrokenProcessPool:  # the helper process died (e.g. could not start): draw everything here
+            future, local = None, list(names)
+        for n in local:
+            _render(c, n, str(folder), dpi)
+            if progress is not None:
+                progress(n)
+        if future is not None:
+            try:
+                done = future.result()
+            except BrokenProcessPool:
+                done = [_render(c, n, str(folder), dpi) for n in remote]
+            for n in done:
+                if progress is not None:
+                    progress(n)
+        return [Path(folder) / n for n in names]
     futures = [executor.submit(_render, c, n, str(folder), dpi) for n in names]
     out = []
     for f in futures:

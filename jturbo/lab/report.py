@@ -264,11 +264,13 @@ def write_csv(df: pd.DataFrame, path, *, overwrite: bool = True) -> Path:
 
 
 def write_report(c: Comparison, folder, *, figures: bool = True, command: str | None = None,
-                 path: str | None = None, dpi: float | None = None, progress=None, executor=None) -> list[Path]:
+                 path: str | None = None, dpi: float | None = None, progress=None, executor=None,
+                 share_figures: bool = False) -> list[Path]:
     """Write every file of the module docstring into the existing ``folder``; returns the paths.
 
     ``executor``: a process pool (:func:`jturbo.lab.parallel.make_executor`) to render the figures in
-    parallel; ``progress(name)`` is called after each figure."""
+    parallel; ``share_figures``: this process draws every second figure itself meanwhile
+    (:func:`jturbo.lab.parallel.render_figures`); ``progress(name)`` is called after each figure."""
     from jturbo.lab import figures as figs
 
     folder = Path(folder)
@@ -287,7 +289,8 @@ def write_report(c: Comparison, folder, *, figures: bool = True, command: str | 
         if executor is not None:
             from jturbo.lab.parallel import render_figures
 
-            written += render_figures(c, folder, names, executor=executor, dpi=dpi or figs.DPI, progress=progress)
+            written += render_figures(c, folder, names, executor=executor, dpi=dpi or figs.DPI, progress=progress,
+                                      share=share_figures)
         else:
             for name in names:
                 written.append(save_figure(figs.figure_by_name(c, name), folder / name, dpi=dpi or figs.DPI,

@@ -54,35 +54,59 @@ def test_coefficient_counts():
 def test_gt35v_model_ii_in_map_and_statistics(plain, gt35v):
     assert plain.results["flow"].n_params == 22
     err = rms(plain, gt35v)
-    # the acceptance is <= 0.5 % and <= 1.5 points with <= 22 coefficients. With the map-independent,
-    # tolerance-balanced efficiency weight (mlp module docstring) GT35V gives 0.467 % / 1.54 points: the
-    # efficiency tolerance is missed by 0.04 points (reported, not hidden: the bound below is the measurement)
-    assert err["pressure_ratio"] <= 0.5 and err["efficiency"] <= 1.6
-    bal = plain.multistart["balance"]
-    assert plain.multistart["efficiency_weight"] == bal["weight"]
-    assert bal["score"][bal["best"]] == np.min(bal["score"])
-    assert bal["score"][bal["best"]] == pytest.approx(max(err["pressure_ratio"] / 0.5, err["efficiency"] / 1.5),
-                                                      rel=0.05)
-    assert plain.converged
+    # the acceptance: <= 0.5 % and <= 1.5 points with <= 22 coefficients, at the map-independent default
+    # (starts spread over 13 efficiency weights, minimax tolerance score; measured 0.486 % / 1.436 points)
+    assert err["pressure_ratio"] <= 0.5 and err["efficiency"] <= 1.5
     st = mlp.multistart_statistics(plain)
-    assert st["n_starts"] == 256 and st["costs"].shape == (256,)
+    n = st["n_starts"]
+    assert n == 384 and st["costs"].shape == st["scores"].shape == st["weights"].shape == (384,)
+    # every weight w0 x 2^(k/4), k = -8..4, has its own starts (lane i: weight i mod 13)
+    w0 = mlp.PR_TOLERANCE / mlp.EFF_TOLERANCE
+    np.testing.assert_allclose(np.unique(st["weights"]), w0 * np.asarray(mlp.WEIGHT_FACTORS), rtol=1e-12)
+    assert len(mlp.WEIGHT_FACTORS) == 13
+    assert min(np.sum(np.isclose(st["weights"], w0 * f)) for f in mlp.WEIGHT_FACTORS) >= 384 // 13
+    b = st["best_index"]
+    assert plain.multistart["efficiency_weight"] == st["weights"][b]
+    # the winner has the smallest tolerance score, and that score is the in-map errors computed independently
+    assert st["scores"][b] == pytest.approx(np.nanmin(st["scores"]))
+    assert st["scores"][b] == pytest.approx(max(err["pressure_ratio"] / 0.5, err["efficiency"] / 1.5), rel=1e-9)
+    assert st["rms_main_pct"][b] == pytest.approx(err["pressure_ratio"], rel=1e-9)
+    assert st["rms_efficiency_pct"][b] == pytest.approx(err["efficiency"], rel=1e-9)
+    # per-start RMS agree with an independent evaluation of that start's parameters: the best start
+    start = dataclasses.replace(plain, params={"flow": st["best_start_params"], "eff": {}})
+    assert rms(start, gt35v) == pytest.approx(err, rel=1e-12)
+    # successive halving: 384 run stage 1, 96 stage 2, 24 stage 3, the winner alone to convergence
+    assert [s[0] for s in st["stages"]] == [384, 96, 24, 1]
+    assert [int(np.sum(st["stage"] >= k)) for k in range(4)] == [384, 96, 24, 1]
+    assert np.array_equal(st["fully_run"], st["stage"] >= 2) and st["stage"][b] == 3
+    steps = mlp.halving_steps(plain.family.max_steps)
+    assert np.all(st["n_steps"][st["stage"] == 0] <= steps[0])
+    assert np.all(st["n_steps"][st["stage"] == 2] <= sum(steps))
+    assert plain.converged and st["converged"][b]
     assert st["success_fraction"] == pytest.approx(np.mean(st["success"]))
-    assert st["acceptable_fraction"] == pytest.approx(np.mean(st["acceptable"]))
-    c = st["costs"]
-    np.testing.assert_array_equal(st["success"], c <= 1.1 * np.nanmin(c))
+    np.testing.assert_array_equal(st["success"], st["scores"] <= 1.1 * np.nanmin(st["scores"]))
     assert 0.0 < st["success_fraction"] < 1.0
+    assert st["acceptable_fraction"] == pytest.approx(np.mean(st["acceptable"]))
+    np.testing.assert_array_equal(st["acceptable"], st["scores"] <= 1.0)
     q = list(st["cost_quantiles"].values())
     assert q == sorted(q)
-    # the statistics' per-start RMS of the winning start equals the in-map RMS computed independently from
-    # that start's parameters (before the winner continued alone to convergence)
-    b = st["best_index"]
-    start = dataclasses.replace(plain, params={"flow": st["best_start_params"], "eff": {}})
-    err_start = rms(start, gt35v)
-    assert st["rms_main_pct"][b] == pytest.approx(err_start["pressure_ratio"], rel=1e-9)
-    assert st["rms_efficiency_pct"][b] == pytest.approx(err_start["efficiency"], rel=1e-9)
-    assert st["costs"][b] == pytest.approx(np.nanmin(st["costs"]))
-    # the weight-balanced winner continued alone to convergence: not worse than its lane's cost
-    assert plain.results["flow"].cost <= bal["costs"][bal["best"]] * (1 + 1e-12)
+    assert st["cost_quantiles_fully_run"]["min"] == pytest.approx(np.min(st["costs"][st["fully_run"]]))
+    # the per-weight table: each weight's best start; the chosen weight is the one with the smallest score
+    bal = st["balance"]
+    np.testing.assert_allclose(bal["weights"], w0 * np.asarray(mlp.WEIGHT_FACTORS), rtol=1e-12)
+    for w, i, sc in zip(bal["weights"], bal["best_start"], bal["score"]):
+        assert st["weights"][i] == w and sc == np.min(st["scores"][st["weights"] == w])
+    assert bal["weight"] == bal["weights"][np.argmin(bal["score"])] == st["efficiency_weight"]
+    # the lane's cost is 0.5 |r|^2 at its own weight: the fit's cost
+    assert plain.results["flow"].cost == pytest.approx(st["costs"][b], rel=1e-12)
+
+
+def test_fixed_efficiency_weight_uses_one_weight(gt35v):
+    f = jturbo.fit(gt35v, family="mlp", efficiency_weight=0.3)  # the default's compiled program
+    st = f.multistart
+    assert np.all(st["weights"] == 0.3) and st["efficiency_weight"] == 0.3
+    err = rms(f, gt35v)
+    assert err["pressure_ratio"] < 0.7 and err["efficiency"] < 2.0
 
 
 def test_predictions_limits_and_speed_line(plain, gt35v):
@@ -118,10 +142,9 @@ def test_physics_penalties_pass_sanity(penalised, plain, gt35v):
     rows = sanity_scores(penalised, gt35v, speed_min=20000.0)
     assert not set(failed_checks(rows)) & set(ITEMS), failed_checks(rows)
     before, after = rms(plain, gt35v), rms(penalised, gt35v)
-    # the acceptance: in-map RMS grows by at most 0.3 percentage points. Measured with the balanced weight:
-    # pressure ratio +0.25 points, efficiency +0.31..0.35 points (missed; reported)
+    # the acceptance: in-map RMS grows by at most 0.3 percentage points (pressure ratio and efficiency)
     assert after["pressure_ratio"] <= before["pressure_ratio"] + 0.3
-    assert after["efficiency"] <= before["efficiency"] + 0.4
+    assert after["efficiency"] <= before["efficiency"] + 0.3
     ph = penalised.multistart["physics"]
     assert ph["weight"] == physics.DEFAULT_WEIGHT and len(ph["costs"]) == mlp.POLISH_STARTS
     assert any(f"physics_weight = {physics.DEFAULT_WEIGHT:g}" in n for n in penalised.notes)
@@ -137,7 +160,7 @@ def test_physics_penalties_pass_sanity(penalised, plain, gt35v):
 
 
 def test_model_i_plain_and_penalised(gt35v):
-    fits = {w: jturbo.fit(gt35v, family="mlp_model1", n_starts=64, physics_weight=w) for w in (0.0, 3.0)}
+    fits = {w: jturbo.fit(gt35v, family="mlp_model1", physics_weight=w) for w in (0.0, 3.0)}
     grid = mlp.model1_grid(gt35v)
     import jax.numpy as jnp
 
@@ -152,7 +175,9 @@ def test_model_i_plain_and_penalised(gt35v):
     assert pen[3.0] < 1e-3 * pen[0.0]  # measured 5e3 -> 1e-3: the plain Model I network extrapolates wildly
     assert sanity_scores(fits[3.0], gt35v)[0]["check"] == "model_ii"
     st = fits[0.0].multistart
-    assert st["n_starts"] == 64 and 0.0 < st["success_fraction"] < 1.0
+    assert st["n_starts"] == 384 and 0.0 < st["success_fraction"] < 1.0
+    # measured: flow RMS 2.65 % plain, 4.03 % with the penalties
+    assert rms(fits[0.0], gt35v)["mass_flow"] < 3.0 and rms(fits[3.0], gt35v)["mass_flow"] < 5.0
 
 
 def test_cli_json_and_physics_weight(capsys, plain):

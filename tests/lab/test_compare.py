@@ -280,8 +280,10 @@ def test_lab_family_options_apply_to_families_built_by_name_only():
     from jturbo.compressor.mlp import CompressorMLP
     from jturbo.lab.compare import LAB_FAMILY_OPTIONS, resolve_families
 
-    (by_name,) = resolve_families("compressor", "mlp")
-    assert by_name.by_name and by_name.family.n_starts == LAB_FAMILY_OPTIONS["mlp"]["n_starts"] == 64
+    (by_name,) = resolve_families("compressor", "mlp_model1")
+    assert by_name.by_name and by_name.family.n_starts == LAB_FAMILY_OPTIONS["mlp_model1"]["n_starts"] == 64
+    (default,) = resolve_families("compressor", "mlp")
+    assert default.by_name and default.family.n_starts == CompressorMLP().n_starts
     mine = CompressorMLP(n_starts=300)
     (given,) = resolve_families("compressor", [mine])
     assert given.family is mine and given.family.n_starts == 300
