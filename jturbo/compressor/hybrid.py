@@ -21,7 +21,9 @@ Flow limits: the upper line end is blended the same way, ``(1 - b) hi_Canova + b
 own line end: Canova's Pi = 1 / pole guard, MLS's trend Pi = 1), lower limit 0.
 
 Parameters: ``{"flow": {"canova": ..., "mls": ..., "band": [N_a, N_b]}, "eff": {"canova": ..., "mls": ...}}``.
-Both members are fitted on all points of the map (each by its own fit); ``physics_weight`` is passed to
+Both members are fitted on all points of the map (each by its own fit; the MLS member with its default
+trend, Canova on and below the map and the similarity trend above it, :mod:`jturbo.compressor.mls_trend`);
+``physics_weight`` is passed to
 the MLS member (its native penalised trend refit) and to the Canova member (the generic polish of
 :mod:`jturbo.compressor.physics`).
 """

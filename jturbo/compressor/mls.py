@@ -13,13 +13,24 @@ regularisation and support-taper rule of :mod:`jturbo.compressor.mls_kernel`), s
 model *is* the trend — finite, bounded, C¹ — instead of garbage. The trends
 (:mod:`jturbo.compressor.mls_trend`) are global and physically shaped:
 
-- pressure ratio: by default (``trend="canova"``) the Canova grey-box flow model (spec (2.40)–(2.41),
-  fitted by :func:`jturbo.compressor.rational_fit.fit_flow` with its pole constraints; Pi_T -> 1 at
-  zero flow and speed; coefficients frozen above the top mapped Mach number), or an affinity-law head
-  parabola (``"affinity"``), or ``"none"`` (Pi_T = 1: plain MLS of the measured values,
-  Pi = 1 + MLS(Pi_i - 1) = MLS(Pi_i), (2.34) as printed, falling back to Pi = 1 where there is no data);
+- pressure ratio: by default (``trend="canova_similarity"``) the Canova grey-box flow model (spec
+  (2.40)–(2.41), fitted by :func:`jturbo.compressor.rational_fit.fit_flow` with its pole constraints;
+  Pi_T -> 1 at zero flow and speed) on and below the mapped speeds, blended C² within one line spacing
+  above the top line into the similarity trend (head ~ N², flow over the affine line end; fitted by
+  least squares of the relative error on all points), which carries the map upward (the Canova pole
+  law cannot be continued there; :mod:`jturbo.compressor.mls_trend`). ``trend="mlp"``: the MLP family's
+  Model II network (:class:`jturbo.compressor.mlp.CompressorMLP`, ``mlp_starts`` = 64 starts, as the lab
+  runs the mlp family) fitted on the same points as the MLS (in the lab's protocols the whole family,
+  network included, is refitted on each fold: no leakage), held fixed while the radii are chosen (see
+  "MLP trend" below). Other alternatives: ``"canova"``
+  alone (coefficients frozen above the top mapped Mach number), ``"similarity"`` alone, an
+  affinity-law head parabola (``"affinity"``), or ``"none"`` (Pi_T = 1: plain MLS of the measured
+  values, Pi = 1 + MLS(Pi_i - 1) = MLS(Pi_i), (2.34) as printed, falling back to Pi = 1 where there is
+  no data);
 - efficiency: by default (``eff_trend="constant"``) the mean efficiency (so C_eta is MLS of the
-  measured efficiencies, as in the thesis), or a logistic of a quadratic in Phi (``"logistic"``).
+  measured efficiencies, as in the thesis), a logistic of a quadratic in Phi (``"logistic"``), or, with
+  ``trend="mlp"`` only, the efficiency output of the same network (``"mlp"``: the plain network's, also
+  when its weights are refitted for the physics penalties of the pressure ratio).
 
 Bounds of the correction (no silent wild value): the MLS value is passed through
 :func:`jturbo.compressor.mls_kernel.bound_correction` (identity up to the largest node residual
@@ -30,17 +41,20 @@ different values — e.g. a vertical choke segment of a gas-turbine map — cann
 Shape of the correction outside the data. Beyond the surge and choke sides of the data the correction
 is held at its boundary value along each line (:func:`jturbo.compressor.mls_kernel.clamp_flow`), so
 there the trend's shape rules (monotone branch, spec 02 §2.8 item 2). Across speed the correction fades
-out (C²) within ``TAPER_BELOW`` = 1 median line spacing below the lowest and ``TAPER_ABOVE`` = 2 above
+out (C²) within ``TAPER_BELOW`` = ``TAPER_ABOVE`` = 2 median line spacings below the lowest and above
 the highest mapped line (:func:`jturbo.compressor.mls_kernel.speed_taper`); further out the model is the
-trend alone (below the map the trend is the physically trusted part — Canova is accurate at low speed,
-thesis Figure 2.16 — above it the correction of the top lines is the better guide).
+trend alone. Two spacings on both sides: a neighbouring line one spacing outside the map keeps half of
+the boundary lines' correction (their local polynomial is constant across speed there: only one line
+is in the support), which measured better than dropping it (GT35V, lowest line left out: 2.2 % RMS
+with one spacing, 1.1 % with two; other maps in the measurements below).
 
 Fitted quantities (spec 02 §2.1: "the weight function's support radius ... and optionally an anisotropic
 scale per axis"):
 
 1. the trend coefficients: least squares of the relative pressure-ratio error (efficiency: of the
    efficiency error) on all points (:func:`jturbo.fitting.least_squares`; the Canova trend by the
-   Canova family's own constrained joint fit);
+   Canova family's own constrained joint fit, the similarity trend of the default blend by its own
+   least squares on all points, started from the linear solution for h / n²);
 2. the anisotropic support radii (r_u, r_v) in (N_rel, V_rel,trans), log-parametrised, by minimising
    the differentiable leave-one-speed-line-out error: the prediction at each point uses only the
    nodes of the *other* speed lines (so it is exactly the LOSO error of the MLS stage with the trend
@@ -53,7 +67,10 @@ scale per axis"):
    correction)) on that module's virtual grid; the residual vector is ``[relative trend error,
    physics_weight * penalties]``. Inside the data the MLS correction absorbs the trend change, so the
    in-map error hardly moves. Efficiency needs no penalty: it lies in (0, 1) by construction.
-   ``physics_weight = 0`` is the plain fit.
+   ``physics_weight = 0`` is the plain fit. With ``trend="mlp"`` the refitted coefficients are the
+   network's weights and biases (its data-derived constants ``ref``, ``line_end`` held) and the grid is
+   ``PHYSICS_GRID_MLP`` = 80 speeds x 24 flows (as dense in speed as the MLP family's own penalty grid:
+   between grid speeds a network can still rise or cross).
 
 Valid range. :meth:`MLS.flow_limits` ends each speed line where the trend head reaches zero
 (Pi_T = 1; capped at 1.5 x the largest mapped flow). The model is defined and finite for every finite
@@ -64,16 +81,76 @@ a tolerance of ``HULL_TOL`` = 1 % of the largest mapped flow), and
 
 Parameters (``CompressorFit.params``)::
 
-    {"flow": {"trend": Canova {"k1", "k2", "k3"} or (3, 2), "log_r": (2,),
+    {"flow": {"trend": {"canova": {"k1", "k2", "k3"}, "similarity": (3, 3)} (default; one of them, or
+                       (3, 2) affinity coefficients, or the MLP's flow parameters {"W1", "b1", "W2",
+                       "b2", "ref", "line_end"}, for the other trends), "log_r": (2,),
               "ref": [N_top, q_max, alpha_min, alpha_max], "vbounds": [a_s, b_s, a_c, b_c],
+              "mband": [a, b, n_min] (speed band of the trend, N_rel), "end": [e0, e1] (line end q_end),
               "uband": [u_min, u_max, h_below, h_above],
               "speed", "flow", "u", "v", "y", "mask": nodes (padded to a bucket size, mask 0),
               "hull": (L, 3) [line speed, min flow, max flow] (padded by repeating the top line)},
-     "eff":  {"trend": (3, 2) logistic coefficients, "log_r": (2,), "y": node efficiencies,
+     "eff":  {"trend": (3, 2) logistic coefficients (``eff_trend="mlp"``: a copy of the plain network's
+              flow parameters), "log_r": (2,), "y": node efficiencies,
               "mask": (P,) (1 where the map has an efficiency > 0)}}
 
 Node arrays are padded to a bucket size (:data:`NODE_BUCKETS`) so that every map up to that size shares
 one compilation of every prediction and fit.
+
+Trend band above the map (``mband``): the similarity trend's speed argument follows its polynomial
+exactly for ``MACH_LINEAR`` = 1 line spacing above the top line and saturates within ``MACH_SATURATE`` = 1
+more (below the lowest line likewise); the blend weight beta of the default trend reaches 1 one spacing
+above the top line. With ``trend="canova"`` the band is the Canova freeze ``(0, MACH_FREEZE)``.
+
+Measured (leave one speed line out, the lab's ``loso`` protocol: the whole family refitted without the
+line, pressure-ratio RMS on it; before = Canova trend frozen above the map, tapers 1/2 spacings):
+
+=============================  ==================  ================  ====================
+map                            all lines           top line          lowest line
+=============================  ==================  ================  ====================
+GT35V                          5.03 % -> 2.40 %    12.38 -> 5.65 %   2.22 -> 1.09 %
+gspy radcomp10                 5.52 % -> 4.34 %    11.89 -> 6.06 %   5.76 -> 5.76 %
+NASA HECC vaned diffuser       14.63 % -> 8.08 %   30.79 -> 6.76 %   9.79 -> 9.04 %
+NASA HECC vaneless baseline    0.67 % -> 0.77 %    0.33 -> 0.83 %    0.48 -> 0.39 %
+NPSS axi3_2                    7.99 % -> 7.93 %    3.89 -> 2.46 %    21.02 -> 21.02 %
+=============================  ==================  ================  ====================
+
+Interior lines are unchanged (the trend on the map is the Canova one): GT35V 0.92 % RMS.
+
+MLP trend (``trend="mlp"``). The network (22 coefficients) follows the map's line shapes much more
+closely than the grey-box trends and extrapolates the GT35V top line better (its head is normalised by
+n² and the flow by the affine line end), so the MLS only corrects a small residual. Fit: 1. the plain
+network (``CompressorMLP(n_starts=mlp_starts).fit`` on the fit's points; its results are stored as
+``trend_*``); 2. the radii by LOSO, trend held; 3. with ``physics_weight > 0`` the network's weights
+refitted with the penalties of the whole model (stage 3 above). Rule for the physics path: one penalty
+stage, on the whole model, for every trend; the MLP family's own penalised fit is not used (it shapes
+the network alone, and the MLS correction can then still bend a flat line top: measured on GT35V, a
+rise right of the top at 98.7 krpm with its weight 3). GT35V, spec 02 §2.8 items 1, 2, 4, 5, 6 on the
+20 krpm–zero-flow grid: pass at ``physics_weight`` 2, 3, 5, 10 (in-map pressure-ratio RMS 0.36 % ->
+0.78–0.88 %); at 1 item 4 fails (two lines below the map, at 20 and 25 krpm, touch near their line
+end), so use ``physics_weight >= 2`` with this trend. Lab, leave one speed line out, pressure-ratio
+RMS (``trend="mlp"`` vs the default in brackets; lines lowest..top):
+
+=============================  ==================  ====================================================
+map                            all lines           per line, mlp trend
+=============================  ==================  ====================================================
+GT35V                          0.97 % (2.40 %)     0.46 0.27 0.37 0.34 0.33 1.03 2.09
+NASA HECC vaneless baseline    0.34 % (0.77 %)     0.50 0.15 0.17 0.44
+NPSS axi3_2                    4.20 % (7.93 %)     1.34 2.33 1.99 1.03 5.11 6.74 7.45 4.64 2.65 2.96
+gspy radcomp10                 26.3 % (4.34 %)     11.1 5.52 3.07 2.63 3.23 3.88 16.3 74.2 15.3
+NASA HECC vaned diffuser       2027 % (8.08 %)     6150 6.15 3.82 3.93 22.7 3.27 16.0
+=============================  ==================  ====================================================
+
+On the last two maps (near-vertical choke segments) the network fitted without a line puts the choke of
+that line at the wrong flow and the pressure-ratio error at a fixed flow explodes (orthogonal distance
+2.42 % vs 2.59 % on radcomp10, 3.83 % vs 1.72 % on the vaned diffuser): the MLP trend is not the default.
+In-map pressure-ratio RMS: GT35V 0.36 % (0.55 %). Efficiency with ``eff_trend="mlp"`` (LOSO RMS,
+points; default in brackets): GT35V 1.60 (2.69), in map 0.32 (0.70); HECC vaneless baseline 0.41 (0.64);
+axi3_2 3.58 (4.88); radcomp10 19.0 (3.66: the same fold as above, 55.6 on its line); HECC vaned
+diffuser 6.57 (4.17). Cost: the lab's 11 GT35V fits (in_map, drop_*, 7 loso folds), warm, 2-core CPU
+shared with other jobs: 1.7–1.8 s against 1.1–1.4 s for the default trend (the network's multistart:
+with 32 starts 1.6 s and 0.99 % LOSO, with 16 starts 1.13 %). The thesis'
+±1 % is met inside the map and between lines, not for a line extrapolated upward: the GT35V top line
+chokes steeply at a lower flow than the lines below predict.
 """
 
 from __future__ import annotations
@@ -96,17 +173,29 @@ NODE_BUCKETS = (64, 128, 256, 512, 1024, 4096)
 LINE_BUCKETS = (16, 64, 256)
 FLOW_CAP = 1.5
 #: widths of the speed taper of the correction below / above the mapped speeds, in median line spacings
-TAPER_BELOW = 1.0
-TAPER_ABOVE = 2.0
-EFF_TRENDS = ("logistic", "constant")
+EFF_TRENDS = ("logistic", "constant", "mlp")
+#: efficiency-trend kind of :mod:`mls_trend` per ``eff_trend`` option
+EFF_KINDS = {"logistic": "affinity", "constant": "none", "mlp": "mlp"}
 #: flow tolerance of the hull test, x the largest mapped flow (points of a line differ slightly in speed)
 HULL_TOL = 0.01
 R_U_BOUNDS = (1.05, 30.0)  # x median line spacing in N_rel
 R_V_BOUNDS = (0.05, 3.0)
 R_U_START = 2.0
 R_V_START = 0.5
+#: speed band of the similarity trend outside the map, in median line spacings: its polynomial followed
+#: exactly MACH_LINEAR beyond the boundary lines, then saturating within MACH_SATURATE more (module docstring)
+MACH_LINEAR = 1.0
+MACH_SATURATE = 1.0
+#: widths of the speed taper of the correction below / above the mapped speeds, in median line spacings
+TAPER_BELOW = 2.0
+TAPER_ABOVE = 2.0
 #: virtual grid of the physics refit (speeds, flows per line; :func:`jturbo.compressor.physics.virtual_grid`)
 PHYSICS_GRID = (16, 24)
+#: the same for the MLP trend: as dense in speed as the MLP family's own penalty grid (between grid speeds
+#: a network can still rise or cross; :data:`jturbo.compressor.mlp.MLP_GRID_SPEEDS`)
+PHYSICS_GRID_MLP = (80, 24)
+#: multistart size of the MLP trend (``trend="mlp"``; the lab's n_starts of the mlp family)
+MLP_STARTS = 64
 
 
 def _bucket(n: int, buckets) -> int:
@@ -130,9 +219,14 @@ def _pad(a, size: int) -> np.ndarray:
 
 
 # ---- pure model pieces (module level: stable identities for the compile caches) ----------------------
+def trend_pr(kind, c, fp, scales, speed, flow):
+    """Pi_T at one point with the map's top speed and Mach band (:func:`mls_trend.pressure_ratio`)."""
+    return T.pressure_ratio(kind, c, scales, speed, flow, fp["ref"][0], fp["mband"], fp["end"])
+
+
 def _node_trend_pr(trend, fp, scales):
-    return jax.vmap(T.pressure_ratio, in_axes=(None, None, None, 0, 0, None))(
-        trend, fp["trend"], scales, fp["speed"], fp["flow"], fp["ref"][0])
+    return jax.vmap(trend_pr, in_axes=(None, None, None, None, 0, 0))(
+        trend, fp["trend"], fp, scales, fp["speed"], fp["flow"])
 
 
 def _node_trend_eff(trend, fp, ep, scales):
@@ -167,7 +261,7 @@ def pressure_ratio(opts, params, scales, speed, flow):
     """Pi = Pi_T (1 + C_Pi) (module docstring) [-]."""
     fp = params["flow"]
     c, _ = pr_correction(opts, fp, scales, speed, flow)
-    return T.pressure_ratio(opts[2], fp["trend"], scales, speed, flow, fp["ref"][0]) * K.positive_factor(c)
+    return trend_pr(opts[2], fp["trend"], fp, scales, speed, flow) * K.positive_factor(c)
 
 
 def efficiency(opts, params, scales, speed, flow):
@@ -182,8 +276,8 @@ def efficiency(opts, params, scales, speed, flow):
 @functools.lru_cache(maxsize=None)
 def trend_pr_residual(opts):
     def residual(c, data):
-        pred = jax.vmap(T.pressure_ratio, in_axes=(None, None, None, 0, 0, None))(
-            opts[2], c, data["scales"], data["speed"], data["flow"], data["ref"][0])
+        pred = jax.vmap(trend_pr, in_axes=(None, None, None, None, 0, 0))(
+            opts[2], c, data, data["scales"], data["speed"], data["flow"])
         return pred / data["y"] - 1.0
 
     return residual
@@ -193,7 +287,7 @@ def trend_pr_residual(opts):
 def trend_eff_residual(opts):
     def residual(d, data):
         pred = jax.vmap(T.efficiency, in_axes=(None, None, None, 0, 0, None))(
-            opts[2], d, data["scales"], data["speed"], data["flow"], data["ref"][0])
+            opts[3], d, data["scales"], data["speed"], data["flow"], data["ref"][0])
         return pred - data["y"]
 
     return residual
@@ -213,7 +307,7 @@ def loso_pr_residual(opts):
 
         def one(s, q, y, mk):
             c, _ = pr_correction(opts, fp, data["scales"], s, q, mk)
-            pr = T.pressure_ratio(opts[2], fp["trend"], data["scales"], s, q, fp["ref"][0]) * K.positive_factor(c)
+            pr = trend_pr(opts[2], fp["trend"], fp, data["scales"], s, q) * K.positive_factor(c)
             return pr / y - 1.0
 
         return jax.vmap(one)(fp["speed"], fp["flow"], fp["y"], masks)
@@ -248,16 +342,16 @@ def physics_pr_residual(opts):
     def residual(c, data):
         fp = dict(data["fp"], trend=c)
         scales = data["scales"]
-        pred = jax.vmap(T.pressure_ratio, in_axes=(None, None, None, 0, 0, None))(
-            opts[2], c, scales, fp["speed"], fp["flow"], fp["ref"][0])
+        pred = jax.vmap(trend_pr, in_axes=(None, None, None, None, 0, 0))(
+            opts[2], c, fp, scales, fp["speed"], fp["flow"])
         r_data = (pred / fp["y"] - 1.0) * fp["mask"]
 
         def pr_fn(s, q):
             cc, _ = pr_correction(opts, fp, scales, s, q)
-            return T.pressure_ratio(opts[2], c, scales, s, q, fp["ref"][0]) * K.positive_factor(cc)
+            return trend_pr(opts[2], c, fp, scales, s, q) * K.positive_factor(cc)
 
         def limit_fn(s):
-            return T.head_zero_flow(opts[2], c, scales, s, FLOW_CAP * fp["ref"][1], fp["ref"][0])
+            return T.head_zero_flow(opts[2], c, scales, s, FLOW_CAP * fp["ref"][1], fp["ref"][0], fp["mband"], fp["end"])
 
         pen = physics.penalty_residuals(pr_fn, None, data["grid"], limit_fn)
         return jnp.concatenate([r_data, data["physics_weight"] * pen])
@@ -273,14 +367,17 @@ class MLS(AbstractCompressorFamily):
     Options:
         weight: ``"wendland"`` (C²) or ``"gauss"`` (truncated, C¹) (spec (2.30)).
         basis: ``"linear"`` (m = 3) or ``"quadratic"`` (m = 6) (spec (2.31)).
-        trend: pressure-ratio trend ``"canova"`` (default: the Canova grey box flow model, spec (2.40)),
-            ``"affinity"`` (head parabola) or ``"none"`` (plain MLS); see :mod:`jturbo.compressor.mls_trend`.
-        eff_trend: efficiency trend ``"logistic"`` (logistic of a quadratic in Phi) or ``"constant"``
-            (logistic of a constant: the mean efficiency).
+        trend: pressure-ratio trend ``"canova_similarity"`` (default: Canova (2.40) on and below the map,
+            the similarity trend above it), ``"canova"``, ``"similarity"``, ``"affinity"`` (head parabola),
+            ``"mlp"`` (the MLP family's Model II network fitted on the same points) or ``"none"`` (plain
+            MLS); see :mod:`jturbo.compressor.mls_trend`.
+        eff_trend: efficiency trend ``"logistic"`` (logistic of a quadratic in Phi), ``"constant"``
+            (logistic of a constant: the mean efficiency) or ``"mlp"`` (the network of ``trend="mlp"``).
         physics_weight: weight of the spec 02 §2.8 penalties in the trend refit (0: plain fit).
         fit_radii: choose the radii by the LOSO error (False: keep the start radii).
         radii: start radii ``(r_u / line spacing, r_v)`` (defaults 2.0 and 0.5).
-        max_steps: Levenberg–Marquardt iteration cap per stage.
+        max_steps: Levenberg–Marquardt iteration cap per stage (not of the MLP trend's own multistart).
+        mlp_starts: multistart size of the MLP trend (``trend="mlp"`` only).
     """
 
     name = "mls"
@@ -289,16 +386,17 @@ class MLS(AbstractCompressorFamily):
     #: ``physics_weight`` is handled by :func:`fit_mls` (a penalised refit of the trend), not the generic polish
     native_physics = True
     description = ("moving least squares (spec 2.1) in conformal coordinates (2.35)-(2.36) on the residual "
-                   "of an affinity-law trend; radii by leave-one-speed-line-out error")
+                   "of a Canova trend (similarity trend above the map); radii by leave-one-speed-line-out error")
 
     weight: str = "wendland"
     basis: str = "quadratic"
-    trend: str = "canova"
+    trend: str = "canova_similarity"
     eff_trend: str = "constant"
     physics_weight: float = 0.0
     fit_radii: bool = True
     radii: tuple = (R_U_START, R_V_START)
     max_steps: int = 200
+    mlp_starts: int = MLP_STARTS
 
     def __post_init__(self):
         K.check_options(self.weight, self.basis)
@@ -308,11 +406,15 @@ class MLS(AbstractCompressorFamily):
             raise FamilyError(f"mls: unknown eff_trend '{self.eff_trend}' (expected one of {', '.join(EFF_TRENDS)})")
         if not (np.isfinite(self.physics_weight) and self.physics_weight >= 0):
             raise FamilyError(f"mls: physics_weight must be >= 0, got {self.physics_weight!r}")
+        if self.eff_trend == "mlp" and self.trend != "mlp":
+            raise FamilyError(f"mls: eff_trend='mlp' uses the network of trend='mlp', got trend='{self.trend}'")
+        if int(self.mlp_starts) < 1:
+            raise FamilyError(f"mls: mlp_starts must be >= 1, got {self.mlp_starts!r}")
 
     @property
     def opts(self) -> tuple:
         """(weight, basis, pressure-ratio trend, efficiency trend kind of :mod:`mls_trend`)."""
-        return (self.weight, self.basis, self.trend, "affinity" if self.eff_trend == "logistic" else "none")
+        return (self.weight, self.basis, self.trend, EFF_KINDS[self.eff_trend])
 
     # ---- contract --------------------------------------------------------------------------------------
     def init_params(self, m: CompressorMap, scales: Scales) -> dict:
@@ -327,7 +429,7 @@ class MLS(AbstractCompressorFamily):
     def flow_limits(self, params, scales, speed):
         fp = params["flow"]
         cap = FLOW_CAP * fp["ref"][1]
-        hi = T.head_zero_flow(self.trend, fp["trend"], scales, speed, cap, fp["ref"][0])
+        hi = T.head_zero_flow(self.trend, fp["trend"], scales, speed, cap, fp["ref"][0], fp["mband"], fp["end"])
         return jnp.zeros_like(speed), hi
 
     def extrapolating(self, params, scales, speed, mass_flow):
@@ -368,7 +470,10 @@ def build_params(family: MLS, m: CompressorMap, scales: Scales) -> dict:
         a_max = a_min + 1.0
     ref = np.array([n_top, q_max, a_min, a_max])
     u, v = (np.asarray(a) for a in K.coordinates(jnp.asarray(ref), jnp.asarray(speed), jnp.asarray(flow)))
-    c0 = initial_trend(family.trend, m, scales)
+    from jturbo.compressor.physics import line_end_coefficients
+
+    end = np.array(line_end_coefficients(m), float)
+    c0 = initial_trend(family.trend, m, scales, end)
     spacing = line_spacing(m)
     log_r = np.log([family.radii[0] * spacing, family.radii[1]])
     order = np.argsort(m.line_speeds)
@@ -378,7 +483,12 @@ def build_params(family: MLS, m: CompressorMap, scales: Scales) -> dict:
         hull.append([float(np.mean(speed[ix])), float(np.min(flow[ix])), float(np.max(flow[ix]))])
     hull = np.array(hull)
     hull[0, 0], hull[-1, 0] = float(speed.min()), float(speed.max())
-    fp = {"trend": c0, "log_r": log_r, "ref": ref, "vbounds": K.flow_bounds(u, v, np.asarray(m.line)),
+    n_min = float(np.min(m.line_speeds)) / n_top
+    if family.trend == "canova":  # pole of (2.40): no linear continuation of k3 above the map
+        mband = np.array([0.0, T.MACH_FREEZE, n_min])
+    else:
+        mband = np.array([MACH_LINEAR * spacing, MACH_SATURATE * spacing, n_min])
+    fp = {"trend": c0, "log_r": log_r, "ref": ref, "mband": mband, "end": end, "vbounds": K.flow_bounds(u, v, np.asarray(m.line)),
           "uband": np.array([float(u.min()), float(u.max()), TAPER_BELOW * line_spacing(m),
                              TAPER_ABOVE * line_spacing(m)]), "speed": _pad(speed, size), "flow": _pad(flow, size),
           "u": _pad(u, size), "v": _pad(v, size), "y": _pad(pr, size),
@@ -387,22 +497,34 @@ def build_params(family: MLS, m: CompressorMap, scales: Scales) -> dict:
     if m.efficiency is not None and np.any(np.asarray(m.efficiency) > 0):
         eta = np.asarray(m.efficiency, float)
         ok = eta > 0
-        d0 = T.initial_efficiency(family.opts[3], scales, speed[ok], flow[ok], eta[ok], n_top)
+        d0 = (initial_trend("mlp", m, scales) if family.opts[3] == "mlp"
+              else T.initial_efficiency(family.opts[3], scales, speed[ok], flow[ok], eta[ok], n_top))
         ep = {"trend": d0, "log_r": log_r.copy(), "y": _pad(np.where(ok, eta, 0.5), size),
               "mask": np.concatenate([ok.astype(float), np.zeros(size - n)])}
     else:
-        ep = {"trend": np.zeros(T.N_COEF), "log_r": log_r.copy(), "y": np.full(size, 0.5), "mask": np.zeros(size)}
+        d0 = initial_trend("mlp", m, scales) if family.opts[3] == "mlp" else np.zeros(T.N_COEF)
+        ep = {"trend": d0, "log_r": log_r.copy(), "y": np.full(size, 0.5), "mask": np.zeros(size)}
     return {"flow": fp, "eff": ep}
 
 
-def initial_trend(kind: str, m: CompressorMap, scales: Scales):
+def initial_trend(kind: str, m: CompressorMap, scales: Scales, end=None):
     """Start coefficients of the pressure-ratio trend (``"canova"``: the Canova fit itself)."""
+    if kind == "similarity":
+        return T.initial_similarity(m.speed, m.mass_flow, m.pressure_ratio, end, float(np.max(m.line_speeds)),
+                                    float(scales.k))
     if kind == "affinity":
         return T.initial_head(scales, m.speed, m.mass_flow, m.pressure_ratio)
     if kind == "canova":
         from jturbo.compressor import canova
 
         return canova.Canova().init_params(m, scales)["flow"]
+    if kind == "mlp":
+        from jturbo.compressor.mlp import CompressorMLP
+
+        return CompressorMLP().init_params(m, scales)["flow"]
+    if kind == "canova_similarity":
+        return {"canova": initial_trend("canova", m, scales, end),
+                "similarity": initial_trend("similarity", m, scales, end)}
     return np.zeros(T.N_COEF)
 
 
@@ -436,6 +558,20 @@ def _node_lines(m: CompressorMap, size: int) -> np.ndarray:
     return np.concatenate([line, np.full(size - line.size, -1.0)])
 
 
+def fit_mlp_trend(family: MLS, m: CompressorMap):
+    """(flow parameters, results, notes) of the MLP trend: the plain (unpenalised)
+    :class:`~jturbo.compressor.mlp.CompressorMLP` (default network, ``family.mlp_starts`` starts) fitted on
+    the same points as the MLS. Its physics penalties, if any, come after the radii, on the whole model
+    (:func:`fit_mls` stage 3)."""
+    from jturbo.compressor.mlp import CompressorMLP
+
+    fit = CompressorMLP(n_starts=int(family.mlp_starts)).fit(m)
+    trend = _np(fit.params["flow"])
+    results = {f"trend_{k}": r for k, r in fit.results.items()}
+    notes = [f"mls: pressure-ratio trend = MLP Model II ({int(family.mlp_starts)} starts)"]
+    return trend, results, notes
+
+
 def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weight: float = 0.0) -> CompressorFit:
     """The MLS fit of the module docstring (trend, LOSO radii, optional physics refit; then efficiency)."""
     from jturbo.fitting import least_squares
@@ -457,16 +593,32 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
     ep["log_r"] = fp["log_r"].copy()
 
     # 1. pressure-ratio trend
-    if family.trend == "canova":
+    if family.trend in ("canova", "canova_similarity"):
         from jturbo.compressor import rational_fit as rfit
 
         cf, _, _ = rfit.fit_flow(m, scales, "II", fit_margin=0.015, mach_extrap=1.25, max_steps=max_steps)
-        fp["trend"] = {k: np.asarray(v, float) for k, v in cf.params.items()}
+        kc = {k: np.asarray(v, float) for k, v in cf.params.items()}
         results["trend"] = cf.result
+        if family.trend == "canova":
+            fp["trend"] = kc
+        else:
+            so = (opts[0], opts[1], "similarity", opts[3])
+            res = least_squares(trend_pr_residual(so), jnp.asarray(fp["trend"]["similarity"]),
+                                {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": fp["y"],
+                                 "ref": fp["ref"], "mband": fp["mband"], "end": fp["end"]},
+                                weights=fp["mask"], max_steps=max_steps)
+            fp["trend"] = {"canova": kc, "similarity": np.asarray(res.params)}
+            results["trend_above"] = res
+    elif family.trend == "mlp":
+        fp["trend"], mlp_results, mlp_notes = fit_mlp_trend(family, m)
+        if family.opts[3] == "mlp":  # the plain network's efficiency output (before any physics refit)
+            ep["trend"] = {k: np.array(v) for k, v in fp["trend"].items()}
+        results.update(mlp_results)
+        notes.extend(mlp_notes)
     elif family.trend != "none":
         res = least_squares(trend_pr_residual(opts), _jnp(fp["trend"]),
                             {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": fp["y"],
-                             "ref": fp["ref"]},
+                             "ref": fp["ref"], "mband": fp["mband"], "end": fp["end"]},
                             weights=fp["mask"], max_steps=max_steps)
         fp["trend"] = _np(res.params)
         results["trend"] = res
@@ -482,12 +634,18 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
     if physics_weight > 0 and family.trend != "none":
         from jturbo.compressor import physics
 
-        grid = physics.virtual_grid(m, scales, n_speeds=PHYSICS_GRID[0], n_flow=PHYSICS_GRID[1])
+        n_speeds, n_flow = PHYSICS_GRID_MLP if family.trend == "mlp" else PHYSICS_GRID
+        grid = physics.virtual_grid(m, scales, n_speeds=n_speeds, n_flow=n_flow)
         data = {"fp": _jnp(fp), "scales": scales, "grid": grid,
                 "physics_weight": jnp.asarray(float(physics_weight))}
         n_pen = int(np.asarray(physics_pr_residual(opts)(_jnp(fp["trend"]), data)).size) - size
         w = np.concatenate([fp["mask"], np.ones(n_pen)])
-        res = least_squares(physics_pr_residual(opts), _jnp(fp["trend"]), data, weights=w,
+        free = None
+        if family.trend == "mlp":  # the network's data-derived constants (ref, line end) stay fixed
+            from jturbo.compressor.mlp import CompressorMLP
+
+            free = CompressorMLP.free_mask(fp["trend"])
+        res = least_squares(physics_pr_residual(opts), _jnp(fp["trend"]), data, weights=w, free=free,
                             max_steps=max_steps)
         fp["trend"] = _np(res.params)
         results["physics"] = res
@@ -498,13 +656,14 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
     # 4. efficiency: trend, then radii by LOSO
     has_eff = bool(np.any(ep["mask"] > 0))
     if has_eff:
-        data = {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": ep["y"], "ref": fp["ref"]}
-        # constant trend: only d_00 (the mean logit) is free
-        free = None if family.opts[3] != "none" else np.array([[True, False], [False, False], [False, False]])
-        res = least_squares(trend_eff_residual(opts), jnp.asarray(ep["trend"]), data, weights=ep["mask"],
-                            free=free, max_steps=max_steps)
-        ep["trend"] = np.asarray(res.params)
-        results["efficiency_trend"] = res
+        if family.opts[3] != "mlp":  # the MLP trend's network was fitted to the efficiency in stage 1
+            data = {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": ep["y"], "ref": fp["ref"]}
+            # constant trend: only d_00 (the mean logit) is free
+            free = None if family.opts[3] != "none" else np.array([[True, False], [False, False], [False, False]])
+            res = least_squares(trend_eff_residual(opts), jnp.asarray(ep["trend"]), data, weights=ep["mask"],
+                                free=free, max_steps=max_steps)
+            ep["trend"] = np.asarray(res.params)
+            results["efficiency_trend"] = res
         if can_loso:
             data = {"fp": _jnp(fp),
                     "ep": _jnp({k: v for k, v in ep.items() if k != "log_r"}), "scales": scales,

@@ -98,6 +98,23 @@ def test_conformal_coordinates_by_hand():
     assert all(np.isfinite(float(x)) for x in gr)
 
 
+@pytest.mark.parametrize("basis", ["linear", "quadratic"])
+def test_raw_moment_evaluation_equals_the_direct_system(basis):
+    """local_value (raw moments + binomial shift) equals the directly formed P^T W P system on scattered
+    nodes with masked ones, including queries at the support edge and outside the nodes' hull."""
+    rng = np.random.default_rng(7)
+    nu, nv = jnp.asarray(rng.uniform(0.3, 1.0, 40)), jnp.asarray(rng.uniform(0.0, 1.0, 40))
+    y = jnp.asarray(rng.normal(size=40))
+    mask = jnp.asarray((rng.uniform(size=40) > 0.2).astype(float))
+    qu, qv = jnp.asarray(rng.uniform(0.2, 1.1, 200)), jnp.asarray(rng.uniform(-0.1, 1.1, 200))
+    radii = jnp.array([0.12, 0.15])
+    fast = jax.vmap(lambda a, b: K.local_value("wendland", basis, nu, nv, y, mask, a, b, radii))(qu, qv)
+    ref = jax.vmap(lambda a, b: K.local_value_direct("wendland", basis, nu, nv, y, mask, a, b, radii))(qu, qv)
+    np.testing.assert_allclose(np.asarray(fast[1]), np.asarray(ref[1]), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(fast[0]), np.asarray(ref[0]), rtol=0, atol=1e-7)
+    assert np.max(np.abs(np.asarray(ref[0]))) > 0.5  # values of order 1: the tolerance is relative 1e-7
+
+
 # ---- rank deficiency ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("basis", ["linear", "quadratic"])
 def test_single_speed_line_in_support_is_flagged_and_falls_back_to_the_line(basis):
@@ -214,11 +231,12 @@ def test_gt35v_in_map_accuracy(gt35v, fit_plain):
 
 
 def test_gt35v_leave_one_speed_line_out(gt35v):
-    """Every speed line predicted by a fit (trend and radii) that never saw it.
+    """Every speed line predicted by a fit (trends and radii) that never saw it.
 
-    Interior lines (interpolation in speed): the thesis' ±1 %. The end lines are extrapolations (the
-    top line's steep choke is not predictable from the lines below it: ~12 % RMS there), so the
-    all-lines bound is loose; the number is reported, not hidden."""
+    Interior lines (interpolation in speed): the thesis' ±1 %. The end lines are extrapolations: the
+    lowest within 1.5 % (the Canova trend below the map, half the correction carried), the top line by
+    the similarity trend above the map (5.7 % measured: its steep choke lies at a lower flow than the
+    lines below predict); all lines together 2.4 % measured (5.0 % with the frozen Canova trend)."""
     fam = MLS()
     errs, interior = [], []
     order = np.argsort(gt35v.line_speeds)
@@ -230,9 +248,43 @@ def test_gt35v_leave_one_speed_line_out(gt35v):
         errs.append(e)
         if i not in (order[0], order[-1]):
             interior.append(e)
+        elif i == order[0]:
+            assert rms(e) <= 0.015, rms(e)
+        else:
+            assert rms(e) <= 0.07, rms(e)
     all_rms, int_rms = rms(np.concatenate(errs)), rms(np.concatenate(interior))
     assert int_rms <= 0.01, int_rms
-    assert all_rms <= 0.06, all_rms
+    assert all_rms <= 0.03, all_rms
+
+
+def test_default_trend_is_canova_on_the_map_and_similarity_above(gt35v, fit_plain):
+    """Pi_T of the default trend: Canova (frozen) up to the top line, similarity from one line spacing above,
+    C¹ in speed through the blend (automatic derivative = central difference, both band edges)."""
+    fp, sc = fit_plain.params["flow"], fit_plain.scales
+    top, a = float(fp["ref"][0]), float(fp["mband"][0])
+
+    def trend(kind, s, q):
+        c = fp["trend"] if kind == "canova_similarity" else fp["trend"][kind]
+        return float(M.T.pressure_ratio(kind, c, sc, s, q, top, jnp.asarray(fp["mband"]), jnp.asarray(fp["end"])))
+
+    canova_band = jnp.array([0.0, M.T.MACH_FREEZE])
+    for s, q in [(20000.0, 0.03), (0.7 * top, 0.12), (top, 0.2)]:
+        want = float(M.T.pressure_ratio("canova", fp["trend"]["canova"], sc, s, q, top, canova_band))
+        assert trend("canova_similarity", s, q) == pytest.approx(want, rel=1e-12)
+    for s, q in [((1.0 + a) * top, 0.2), (1.3 * top, 0.25)]:
+        assert trend("canova_similarity", s, q) == pytest.approx(trend("similarity", s, q), rel=1e-12)
+    g = jax.grad(lambda s: M.T.pressure_ratio("canova_similarity", fp["trend"], sc, s, 0.2, top,
+                                              jnp.asarray(fp["mband"]), jnp.asarray(fp["end"])))
+    h = 1.0
+    for s0 in (top, (1.0 + 0.5 * a) * top, (1.0 + a) * top):
+        fd = (trend("canova_similarity", s0 + h, 0.2) - trend("canova_similarity", s0 - h, 0.2)) / (2 * h)
+        assert float(g(s0)) == pytest.approx(fd, rel=1e-4)
+    # similarity trend: Pi_T = 1 at standstill, finite with finite gradients at zero speed and flow
+    assert trend("similarity", 0.0, 0.0) == pytest.approx(1.0, abs=1e-15)
+    gs = jax.grad(lambda s, q: M.T.pressure_ratio("similarity", fp["trend"]["similarity"], sc, s, q, top,
+                                                  jnp.asarray(fp["mband"]), jnp.asarray(fp["end"])),
+                  argnums=(0, 1))(0.0, 0.0)
+    assert all(np.isfinite(float(x)) for x in gs)
 
 
 def test_gt35v_physics_penalties(gt35v, fit_plain, fit_physics):
@@ -268,8 +320,9 @@ def test_finite_bounded_everywhere_and_trend_outside(gt35v, fit_physics):
     for s, q in [(0.0, 0.0), (20000.0, 0.0), (1.0e5, 0.2), (1.2 * top, 1.5 * qmax)]:
         assert all(np.isfinite(float(g)) for g in grad(s, q))
     s_low, q_low = np.full(5, 20000.0), np.linspace(0.0, 0.1, 5)
-    trend = np.array([float(M.T.pressure_ratio("canova", fit.params["flow"]["trend"], fit.scales, a, b,
-                                               fit.params["flow"]["ref"][0])) for a, b in zip(s_low, q_low)])
+    fp = fit.params["flow"]
+    trend = np.array([float(M.trend_pr(fit.family.trend, fp["trend"], fp, fit.scales, a, b))
+                      for a, b in zip(s_low, q_low)])
     np.testing.assert_allclose(fit.predict_pressure_ratio(s_low, q_low), trend, rtol=1e-13)
     assert np.all(extrapolating(fit, s_low, q_low))
     # diagnostics: support size by hand (Wendland support: scaled distance < 1 in the clamped coordinates)
