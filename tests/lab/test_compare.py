@@ -287,3 +287,24 @@ def test_lab_family_options_apply_to_families_built_by_name_only():
     mine = CompressorMLP(n_starts=300)
     (given,) = resolve_families("compressor", [mine])
     assert given.family is mine and given.family.n_starts == 300
+
+
+def test_shared_figure_rendering_draws_everything_even_if_the_helper_process_died(comparison, tmp_path):
+    """jturbo compare's figure process (jturbo.lab.parallel.render_figures(share=True)): with its worker
+    gone, every figure is still drawn here."""
+    import os
+    from concurrent.futures.process import BrokenProcessPool
+
+    from jturbo.lab.figures import figure_names
+    from jturbo.lab.parallel import make_executor, render_figures
+
+    names = figure_names(comparison)
+    ex = make_executor(1)
+    try:
+        with pytest.raises(BrokenProcessPool):
+            ex.submit(os._exit, 1).result()
+        paths = render_figures(comparison, tmp_path, names, executor=ex, dpi=50, share=True)
+    finally:
+        ex.shutdown(wait=True)
+    assert [p.name for p in paths] == names
+    assert all(p.stat().st_size > 3000 for p in paths)
