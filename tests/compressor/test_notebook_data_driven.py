@@ -2,24 +2,18 @@
 
 from __future__ import annotations
 
-import nbformat
-from nbclient import NotebookClient
+from notebook_run import run_notebook
 from testpaths import REPO
 
 NOTEBOOK = REPO / "notebooks" / "data_driven_families.ipynb"
 
 
 def test_data_driven_families_notebook_executes(tmp_path):
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    NotebookClient(nb, timeout=900, kernel_name="python3",
-                   resources={"metadata": {"path": str(tmp_path)}}).execute()
-    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
-    errors = [o for o in outputs if o.get("output_type") == "error"]
-    assert not errors, errors[0].get("evalue") if errors else None
-    text = "\n".join(o.get("text", "") + str(o.get("data", {}).get("text/plain", "")) for o in outputs)
+    run = run_notebook(NOTEBOOK, tmp_path, timeout=900)
+    text = run.text
     for family in ("mls", "mlp", "mlp_model1", "hybrid"):
         assert family in text
     assert "success fraction" in text and "cost quantiles" in text  # the multistart statistics
     assert "interior lines: RMS" in text  # the MLS leave-one-speed-line-out table
     assert "notebook ran in" in text
-    assert sum("image/png" in o.get("data", {}) for o in outputs) >= 3
+    assert run.n_images >= 3
