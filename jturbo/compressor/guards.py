@@ -8,6 +8,8 @@ All functions are pure JAX, elementwise, finite for every finite input (no NaN i
   Used to keep the flow coefficient left of a pole (Canova/J&K, spec (2.40)) and inside a parabola's
   real range (Mueller).
 - :func:`soft_floor` ``(x, floor, w)``: the mirror image, ``-soft_cap(-x, -floor, w)``.
+- :func:`smoothstep5` ``(t)``: ``6t⁵ - 15t⁴ + 10t³`` on [0, 1], 0 below, 1 above (C²): the blend and
+  taper weight of the MLS, hybrid and trend blends.
 - :func:`soft_unit` ``(x, w)``: a smooth map of R onto (0, 1) that is the identity to within
   ``w * exp(-min(x, 1 - x)/w)``: ``w softplus(x/w) - w softplus((x - 1)/w)``. Every efficiency the
   families return passes through it, so efficiency stays in (0, 1) everywhere (spec 02 §2.8 item 5); with
@@ -20,6 +22,12 @@ import jax.numpy as jnp
 
 #: width of the efficiency guard :func:`soft_unit` [efficiency fraction]
 EFFICIENCY_GUARD_WIDTH = 0.005
+
+
+def smoothstep5(t):
+    """6t⁵ - 15t⁴ + 10t³ for t in [0, 1], 0 below, 1 above (C²)."""
+    t = jnp.clip(t, 0.0, 1.0)
+    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
 
 
 def soft_cap(x, cap, w):

@@ -37,14 +37,9 @@ import numpy as np
 
 from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
 from jturbo.compressor.canova import Canova
+from jturbo.compressor.guards import smoothstep5
 from jturbo.compressor.mls import MLS, line_spacing
 from jturbo.maps import CompressorMap
-
-
-def smoothstep5(t):
-    """6t⁵ - 15t⁴ + 10t³ for t in [0, 1], 0 below, 1 above (C²)."""
-    t = jnp.clip(t, 0.0, 1.0)
-    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
 
 
 def blend_weight(band, speed):

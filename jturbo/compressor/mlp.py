@@ -691,64 +691,7 @@ class CompressorMLPModel1(CompressorMLP):
 def _distinct_best(costs, k: int) -> list[int]:
     """Indices of the ``k`` lowest finite costs that differ by more than 1e-6 relative (padded with the last
     to exactly ``k``: a fixed batch size, one compilation)."""
-    order = np.argsort(costs)
-    picked: list[int] = []
-    for i in order:
-        if not np.isfinite(costs[i]):
-            break
-        if all(abs(costs[i] - costs[j]) > 1e-6 * costs[j] for j in picked):
-            picked.append(int(i))
-        if len(picked) == k:
-            break
-    picked = picked or [int(order[0])]
-    return picked + [picked[-1]] * (k - len(picked))
-
-
-# ---- statistics ---------------------------------------------------------------------------------
-def _statistics(summary, m: CompressorMap, direction: str, with_eff: bool, efficiency_weight: float = 1.0) -> dict:
-    """Statistics of a plain multistart (see :func:`multistart_statistics`)."""
-    n = m.n_points
-    res = np.asarray(summary.batch.residuals, float)
-    costs = np.asarray(summary.costs, float)
-    finite = np.isfinite(costs)
-    rms_main = np.sqrt(np.mean(res[:, :n] ** 2, axis=1))
-    if direction == "II":
-        crit = f"pressure-ratio RMS <= {100 * SUCCESS_PR_RMS:g} %"
-        acceptable = rms_main <= SUCCESS_PR_RMS
-        rms_eff = np.full(costs.size, np.nan)
-        if with_eff:
-            size = res.shape[1] // 2
-            e = res[:, size: size + n][:, np.asarray(m.efficiency) > 0] / efficiency_weight
-            if e.shape[1]:
-                rms_eff = np.sqrt(np.mean(e**2, axis=1))
-                acceptable &= rms_eff <= SUCCESS_EFF_RMS
-                crit += f" and efficiency RMS <= {100 * SUCCESS_EFF_RMS:g} points"
-    else:
-        crit = f"flow RMS <= {100 * SUCCESS_FLOW_RMS:g} %"
-        acceptable = rms_main <= SUCCESS_FLOW_RMS
-        rms_eff = np.full(costs.size, np.nan)
-    acceptable &= finite
-    best = float(np.min(costs[finite])) if finite.any() else np.nan
-    success = finite & (costs <= (1.0 + SUCCESS_RTOL) * best)
-    fin = costs[finite]
-    q = np.quantile(fin, [0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 1.0]) if fin.size else np.full(7, np.nan)
-    return {
-        "n_starts": int(costs.size),
-        "costs": costs,
-        "converged": np.asarray(summary.converged, bool),
-        "rms_main_pct": 100.0 * rms_main,
-        "rms_efficiency_pct": 100.0 * rms_eff,
-        "converged_fraction": float(np.mean(summary.converged)),
-        "success": success,
-        "success_fraction": float(np.mean(success)),
-        "success_criterion": f"final cost within {100 * SUCCESS_RTOL:g} % of the best start's",
-        "acceptable": acceptable,
-        "acceptable_fraction": float(np.mean(acceptable)),
-        "acceptable_criterion": crit,
-        "cost_quantiles": dict(zip(("min", "p10", "p25", "median", "p75", "p90", "max"), q.tolist())),
-        "best_index": int(summary.best_index),
-        "timings": dict(summary.batch.timings),
-    }
+    return _distinct_best_scores(costs, np.argsort(costs), k)
 
 
 def _distinct_best_scores(scores, order, k: int) -> list[int]:

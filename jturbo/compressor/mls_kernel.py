@@ -61,7 +61,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jturbo.compressor.guards import soft_cap, soft_floor
+from jturbo.compressor.guards import smoothstep5, soft_cap, soft_floor
 
 WEIGHTS = ("wendland", "gauss")
 BASES = {"linear": 3, "quadratic": 6}
@@ -165,11 +165,7 @@ def speed_taper(uband, u):
     """
     lo = jnp.clip((u - (uband[0] - uband[2])) / uband[2], 0.0, 1.0)
     hi = jnp.clip(((uband[1] + uband[3]) - u) / uband[3], 0.0, 1.0)
-    return _smooth(lo) * _smooth(hi)
-
-
-def _smooth(t):
-    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
+    return smoothstep5(lo) * smoothstep5(hi)
 
 
 # ---- weights and bases ----------------------------------------------------------------------------------
@@ -229,7 +225,7 @@ def moment_system(basis_kind: str, w, du, dv, y):
     for a in range(top + 1):
         for b in range(top + 1 - a):
             mom[(a, b)] = jnp.sum(w * pu[a] * pv[b])
-    A = jnp.stack([jnp.stack([mom[(ej[0] + ek[0], ej[1] + ek[1])] for ek in ex]) for ej in ex])
+    A = _moment_matrix(ex, mom)
     wy = w * y
     b = jnp.stack([jnp.sum(wy * pu[e[0]] * pv[e[1]]) for e in ex])
     return A, b, mom[(0, 0)]
@@ -279,13 +275,7 @@ def local_value(weight_kind: str, basis_kind: str, nodes_u, nodes_v, y, mask, u,
     Gy = jnp.stack([y * pa[j] * pb[l] for j, l in keys_y], axis=-1)      # (N, K_y)
     mom = _binomial_moments(dict(zip(keys, w @ G)), a, b, top)
     mom_y = _binomial_moments(dict(zip(keys_y, w @ Gy)), a, b, top_b)
-    A = jnp.stack([jnp.stack([mom[(ej[0] + ek[0], ej[1] + ek[1])] for ek in ex]) for ej in ex])
-    rhs = jnp.stack([mom_y[e] for e in ex])
-    S = mom[(0, 0)]
-    m = len(ex)
-    ridge = LAMBDA_ABS + LAMBDA_REL * S * (jnp.arange(m) > 0)
-    coef = jnp.linalg.solve(A + jnp.diag(ridge), rhs)
-    return taper(S) * coef[0], S
+    return _regularised_value(_moment_matrix(ex, mom), jnp.stack([mom_y[e] for e in ex]), mom[(0, 0)])
 
 
 def local_value_direct(weight_kind: str, basis_kind: str, nodes_u, nodes_v, y, mask, u, v, radii):
@@ -293,15 +283,24 @@ def local_value_direct(weight_kind: str, basis_kind: str, nodes_u, nodes_v, y, m
     du, dv = _offsets(nodes_u, nodes_v, u, v, radii)
     w = weight(weight_kind, du * du + dv * dv) * mask
     A, b, S = moment_system(basis_kind, w, du, dv, y)
-    m = A.shape[-1]
-    ridge = LAMBDA_ABS + LAMBDA_REL * S * (jnp.arange(m) > 0)
-    coef = jnp.linalg.solve(A + jnp.diag(ridge), b)
+    return _regularised_value(A, b, S)
+
+
+def _moment_matrix(ex, mom):
+    """A_jk = M_(e_j + e_k) for the basis exponents ``ex`` (2.32)."""
+    return jnp.stack([jnp.stack([mom[(ej[0] + ek[0], ej[1] + ek[1])] for ek in ex]) for ej in ex])
+
+
+def _regularised_value(A, rhs, S):
+    """(tau(S) a_0, S) with a = (A + ridge)^-1 rhs: the regularisation rule of the module docstring."""
+    ridge = LAMBDA_ABS + LAMBDA_REL * S * (jnp.arange(A.shape[-1]) > 0)
+    coef = jnp.linalg.solve(A + jnp.diag(ridge), rhs)
     return taper(S) * coef[0], S
 
 
 def taper(S):
     """Support taper tau(S) = smoothstep5(S / SUPPORT_TAPER) (module docstring), C², in [0, 1]."""
-    return _smooth(jnp.clip(S / SUPPORT_TAPER, 0.0, 1.0))
+    return smoothstep5(S / SUPPORT_TAPER)
 
 
 def diagnostics(weight_kind: str, basis_kind: str, nodes_u, nodes_v, mask, u, v, radii):

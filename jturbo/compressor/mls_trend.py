@@ -83,7 +83,7 @@ import numpy as np
 
 from jturbo.compressor import rational_flow as rf
 from jturbo.compressor import scales as sc
-from jturbo.compressor.guards import soft_cap, soft_floor
+from jturbo.compressor.guards import smoothstep5, soft_cap, soft_floor
 
 TRENDS = ("canova_similarity", "similarity", "affinity", "canova", "mlp", "none")
 #: (flow degree + 1, relative-speed degree + 1) of the similarity head polynomial
@@ -203,14 +203,9 @@ def mlp_line_end(c, speed):
     return _mlp_family().flow_limits({"flow": c, "eff": {}}, None, speed)[1]
 
 
-def _smooth(t):
-    t = jnp.clip(t, 0.0, 1.0)
-    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
-
-
 def above_weight(speed, speed_top, band):
     """beta = smoothstep5((N/N_top - 1) / a): 0 on the map, 1 from a (= ``band[0]``) above its top (C²)."""
-    return _smooth((speed / speed_top - 1.0) / band[0])
+    return smoothstep5((speed / speed_top - 1.0) / band[0])
 
 
 def _canova_band(band):
