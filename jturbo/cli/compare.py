@@ -15,15 +15,17 @@ refused unless ``--force`` (then it is replaced, again by a rename). Progress go
 (efficiency errors in percentage points; non-finite numbers as ``null``). Without ``--json`` the
 ranking table is printed.
 
-On a machine with 2 or more cores one spawned process, started at once (it imports while this one
-fits), draws every second figure while this one draws the others. Families are not fitted in threads:
-two XLA:CPU executions running at once can deadlock on 2 cores (each batched LAPACK kernel waits for
-work it queued on the same 2-thread intra-op pool; seen with jaxlib 0.10.2).
+On a machine with 2 or more cores one spawned process is started at once (it imports while this one
+starts fitting); the two fit the families side by side, each taking the next family (costliest first)
+when it is free, and each draws the map figure of a family it fitted right away; the figures of all
+families together are then split between them (:func:`jturbo.lab.parallel.compare_shared`; the results
+do not depend on it). Families are not fitted in threads: two XLA:CPU executions running at once in
+one process can deadlock on 2 cores (each batched LAPACK kernel waits for work it queued on the same
+2-thread intra-op pool; seen with jaxlib 0.10.2), separate processes cannot.
 
-``--workers N`` compares the families, and draws the figures, in N spawned processes
-(:mod:`jturbo.lab.parallel`; the results do not depend on it). The default is 1: each worker imports JAX
-and traces its families' solvers again, which measured slower than one process on the shared 2-core
-machine this was developed on (see README); it pays off with idle cores.
+``--workers N`` (N >= 2) instead compares the families, and draws the figures, in a pool of N spawned
+processes while this one waits (:mod:`jturbo.lab.parallel`); every worker imports JAX and traces its
+families' solvers again, so on 2 cores it is slower than the default.
 
 JAX's persistent compilation cache is enabled (:func:`enable_compilation_cache`): the first run compiles
 (cold), later runs load the compiled solvers from ``~/.cache/jturbo/jax`` (``$JTURBO_JAX_CACHE``
@@ -142,6 +144,7 @@ def run(args) -> int:
     cache = enable_compilation_cache()
     from jturbo.io import read_map
     from jturbo.lab.compare import compare
+    from jturbo.lab.figures import family_figure_name, figure_names
     from jturbo.lab.report import write_report
 
     from jturbo.lab.parallel import make_executor
@@ -155,25 +158,34 @@ def run(args) -> int:
     if workers < 1:
         raise JturboError(f"--workers must be >= 1, got {workers}")
     executor = make_executor(workers) if workers > 1 else None
-    # one figure process, started now (it imports while this process fits), draws half the figures
+    # one helper process, started now (it imports while this process fits): fits and draws beside this one
     figure_pool = None
-    if executor is None and not args.no_figures and (os.cpu_count() or 1) >= 2:
+    if executor is None and (os.cpu_count() or 1) >= 2:
         from jturbo.lab.parallel import warm_up
 
         figure_pool = make_executor(1)
         figure_pool.submit(warm_up)
     tmp = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.tmp."))
     try:
-        c = compare(m, families=args.families, protocols=args.protocols, direction=args.direction,
-                    batch=not args.no_batch, progress=True, executor=executor)
+        if figure_pool is not None:  # this process and the figure process fit families side by side
+            from jturbo.lab.parallel import compare_shared
+
+            c = compare_shared(m, families=args.families, protocols=args.protocols, executor=figure_pool,
+                               progress=True, direction=args.direction, batch=not args.no_batch,
+                               figure_folder=None if args.no_figures else tmp)
+            drawn = set() if args.no_figures else {family_figure_name(f) for f in c.families}
+        else:
+            c = compare(m, families=args.families, protocols=args.protocols, direction=args.direction,
+                        batch=not args.no_batch, progress=True, executor=executor)
+            drawn = set()
         from tqdm import tqdm
 
-        n_fig = 0 if args.no_figures else len(c.families) + 3
+        n_fig = 0 if args.no_figures else len(figure_names(c)) - len(drawn)
         with tqdm(total=n_fig, desc="figures", file=sys.stderr, leave=False, disable=n_fig == 0) as bar:
             write_report(c, tmp, figures=not args.no_figures, path=str(path),
                          command="jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None,
                          progress=lambda name: bar.update(1), executor=executor or figure_pool,
-                         share_figures=figure_pool is not None)
+                         share_figures=figure_pool is not None, drawn=drawn)
         os.chmod(tmp, 0o755 & ~_umask())
         _move_into_place(tmp, out)
     finally:

@@ -37,6 +37,7 @@ import numpy as np
 
 from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
 from jturbo.compressor.canova import Canova
+from jturbo.compressor.memo import fit_once
 from jturbo.compressor.guards import smoothstep5
 from jturbo.compressor.mls import MLS, line_spacing
 from jturbo.maps import CompressorMap
@@ -110,6 +111,11 @@ class Hybrid(AbstractCompressorFamily):
         _, hm = self.mls.flow_limits(pm, scales, speed)
         return jnp.zeros_like(speed), (1.0 - b) * hc + b * hm
 
+    def member_families(self) -> tuple:
+        """The families this one fits inside its own fit (the lab fits them in the same process first,
+        so that :func:`jturbo.compressor.memo.fit_once` can reuse their fits)."""
+        return (self.canova, self.mls)
+
     def extrapolating(self, params, scales, speed, mass_flow):
         """True outside the data hull (that of the MLS member)."""
         _, pm = self._members(params)
@@ -118,8 +124,9 @@ class Hybrid(AbstractCompressorFamily):
     def fit(self, m: CompressorMap, direction: str = "II", physics_weight=None, **options) -> CompressorFit:
         self.check_direction(direction)
         w = 0.0 if physics_weight is None else float(physics_weight)
-        fc = self.canova.fit(m, "II", physics_weight=w, **options)
-        fm = self.mls.fit(m, "II", physics_weight=w, **options)
+        # inside a comparison the lab has usually fitted these very members on this very map already
+        fc = fit_once(self.canova, m, "II", physics_weight=w, **options)
+        fm = fit_once(self.mls, m, "II", physics_weight=w, **options)
         params = {"flow": {"canova": fc.params["flow"], "mls": fm.params["flow"],
                            "band": speed_band(m, self.band)},
                   "eff": {"canova": fc.params["eff"], "mls": fm.params["eff"]}}

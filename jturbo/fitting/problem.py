@@ -339,8 +339,15 @@ def make_flat_residual(space: ParamSpace, residual: Callable, has_weights: bool)
     ``fun_z(z, args)`` is the weighted residual ``w * r(unflatten(p_from_z(z)), data)`` in the
     solver's unconstrained free space; ``fun_phys(x_free, args)`` the same in physical free space.
     Masked points (w = 0) contribute exactly 0 even if their residual is not finite.
+
+    The weighted residual is one ``jax.jit`` function: a solver kernel evaluates it in several places
+    (start, every step, the final Jacobian; shapes via ``eval_shape``), and a nested jit is traced once
+    per argument shapes and reused, where a plain function would run the model's Python code at every
+    place (tracing was the largest cost of a warm ``jturbo compare``). XLA inlines it: the compiled
+    program is the same.
     """
 
+    @jax.jit
     def weighted(p, args: ProblemArgs):
         r = residual(space.unflatten(p), args.data)
         r = jnp.asarray(r)

@@ -42,6 +42,7 @@ fair to Model I and Model II families alike (spec 08 §8.2); ties by the in-map 
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import warnings
@@ -272,7 +273,9 @@ def _message(e: BaseException) -> str:
 
 
 def _fit_one(family, sub: AbstractMap, direction: str):
-    return family.fit(sub, direction)
+    from jturbo.compressor.memo import fit_once
+
+    return fit_once(family, sub, direction)
 
 
 def _check_fit(fit) -> str | None:
@@ -314,14 +317,20 @@ def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Spli
                 run.notes.append(f"batched fit failed ({_message(e)}); fitted one by one")
                 fits = None
     if fits is None:
+        from jturbo.compressor import memo
+
         run.mode = "loop"
         fits = []
+        before = memo.stats()
+        reused = 0
         for _, s in splits:
             t1 = time.perf_counter()
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 try:
+                    misses = memo.stats()["misses"]
                     f = _fit_one(entry.family, m.select(s.fit), fit_dir)
+                    reused += memo.stats()["misses"] == misses  # no new fit: an equal training set's
                     fits.append(FoldFit(s, f, _check_fit(f), time.perf_counter() - t1))
                 except Exception as e:  # a failing family is reported, never fatal
                     fits.append(FoldFit(s, None, _message(e), time.perf_counter() - t1))
@@ -329,6 +338,10 @@ def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Spli
                 msg = str(w.message)
                 if msg not in run.notes:
                     run.notes.append(msg)
+        members = memo.stats()["hits"] - before["hits"] - reused
+        if reused or members:
+            run.mode = (f"loop ({len(splits) - reused} fits; {reused} equal training sets reused"
+                        + (f"; {members} member fits reused" if members else "") + ")")
     for (protocol, _), ff in zip(splits, fits):
         run.folds.setdefault(protocol, []).append(ff)
     run.seconds = time.perf_counter() - t0
@@ -507,6 +520,7 @@ def compare(m: AbstractMap, families="all", protocols="all", *, direction: str =
     from tqdm import tqdm
 
     from jturbo.api import load_map
+    from jturbo.compressor.memo import reuse_fits
 
     if executor is not None or workers > 1:
         from jturbo.lab import parallel
@@ -540,28 +554,29 @@ def compare(m: AbstractMap, families="all", protocols="all", *, direction: str =
     bar = tqdm(total=len(entries) * (1 + len(protocol_names)), disable=not progress, file=sys.stderr,
                desc="compare", unit="step", leave=False)
     try:
-        for entry in entries:
-            bar.set_postfix_str(f"{entry.name}: fitting {len(splits)} splits")
-            run = _run_family(entry, m, splits, direction, batch)
-            if "in_map" in run.folds and "physics" in plan_map:
-                run.folds["physics"] = run.folds["in_map"]
-            runs[entry.name] = run
-            bar.update(1)
-            t_judge = time.perf_counter()
-            cache: dict = {}
-            for p in protocol_names:
-                bar.set_postfix_str(f"{entry.name}: {p}")
-                if p == "physics":
-                    sanity_rows += _sanity(run, m, plan_map[p], sanity_fn, grids)
-                else:
-                    _judge_protocol(run, m, p, plan_map[p], norm, cache, rows, residual_rows, failures)
+        with reuse_fits():  # equal training sets (drop_lowest = loso of the lowest line, ...) fitted once
+            for entry in entries:
+                bar.set_postfix_str(f"{entry.name}: fitting {len(splits)} splits")
+                run = _run_family(entry, m, splits, direction, batch)
+                if "in_map" in run.folds and "physics" in plan_map:
+                    run.folds["physics"] = run.folds["in_map"]
+                runs[entry.name] = run
                 bar.update(1)
-            if curves:
-                from jturbo.lab.curves import family_curves
+                t_judge = time.perf_counter()
+                cache: dict = {}
+                for p in protocol_names:
+                    bar.set_postfix_str(f"{entry.name}: {p}")
+                    if p == "physics":
+                        sanity_rows += _sanity(run, m, plan_map[p], sanity_fn, grids)
+                    else:
+                        _judge_protocol(run, m, p, plan_map[p], norm, cache, rows, residual_rows, failures)
+                    bar.update(1)
+                if curves:
+                    from jturbo.lab.curves import family_curves
 
-                curve_data[entry.name] = family_curves(run, m)
-            timings["families"][entry.name] = {"fit_s": run.seconds, "judge_s": time.perf_counter() - t_judge,
-                                               "mode": run.mode}
+                    curve_data[entry.name] = family_curves(run, m)
+                timings["families"][entry.name] = {"fit_s": run.seconds, "judge_s": time.perf_counter() - t_judge,
+                                                   "mode": run.mode, "pid": os.getpid()}
     finally:
         bar.close()
     for r in sanity_rows:

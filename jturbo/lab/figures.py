@@ -237,7 +237,11 @@ def families_grid_figure(c) -> Figure:
     fams = c.families
     ncols = min(3, len(fams))
     nrows = int(np.ceil(len(fams) / ncols))
-    fig = _fig(4.3 * ncols + 0.3, 3.5 * nrows + 0.9)
+    width, height = 4.3 * ncols + 0.3, 3.5 * nrows + 0.9
+    # fixed margins in inches (the constrained layout of this grid costs as much as drawing it)
+    fig = Figure(figsize=(width, height))
+    fig.subplots_adjust(left=0.6 / width, right=1.0 - 0.15 / width, top=1.0 - 0.75 / height,
+                        bottom=1.1 / height, wspace=0.06, hspace=0.42)
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
     handles = []
     for k, fam in enumerate(fams):
@@ -251,8 +255,12 @@ def families_grid_figure(c) -> Figure:
         ax.label_outer()
     for k in range(len(fams), nrows * ncols):
         axes[k // ncols][k % ncols].set_visible(False)
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(4, len(handles)), fontsize=7, frameon=False)
-    fig.suptitle(f"All families — {map_label(c.map)}", fontsize=10)
+        above = axes[k // ncols - 1][k % ncols]  # the last panel of this column carries its flow axis
+        above.xaxis.set_tick_params(labelbottom=True)
+        above.set_xlabel(axes[-1][0].get_xlabel(), fontsize=axes[-1][0].xaxis.label.get_fontsize())
+    fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=min(4, len(handles)),
+               fontsize=7, frameon=False)
+    fig.suptitle(f"All families — {map_label(c.map)}", fontsize=10, y=1.0 - 0.12 / height, va="top")
     return fig
 
 
@@ -271,7 +279,12 @@ def residuals_figure(c) -> Figure:
     fams = c.families
     cols = [("in_map", None, "in-map fit"), ("loso", None, "each line predicted without it (loso)"),
             ("in_map", "efficiency", "efficiency, in-map fit")]
-    fig = _fig(12.0, 2.3 * len(fams) + 1.0)
+    height = 2.3 * len(fams) + 1.0
+    # fixed margins in inches instead of the constrained layout (which costs half the drawing time of
+    # this 3 x n_families grid): title on top, flow label + speed-line legend at the bottom
+    fig = Figure(figsize=(12.0, height))
+    fig.subplots_adjust(left=0.085, right=0.985, top=1.0 - 0.55 / height, bottom=1.05 / height, wspace=0.3,
+                        hspace=0.28 * 2.3 / 2.0)
     axes = fig.subplots(len(fams), 3, squeeze=False, sharex=True)
     colors = _line_colors(m.n_lines)
     labels = jplot._unique_speed_labels(list(m.line_speeds), m.meta.speed_unit)
@@ -313,10 +326,10 @@ def residuals_figure(c) -> Figure:
             if i == len(fams) - 1:
                 ax.set_xlabel(jplot.axis_label(m.meta.flow_column, m), fontsize=8)
     handles = [Line2D([], [], color=colors[k], marker="o", markersize=3, label=labels[k]) for k in range(m.n_lines)]
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(8, len(handles)), fontsize=7,
-               title="speed line", title_fontsize=7, frameon=False)
+    fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=min(8, len(handles)),
+               fontsize=7, title="speed line", title_fontsize=7, frameon=False)
     fig.suptitle(f"Residuals per speed line — {map_label(m)} (axes clipped at the 98th percentile)",
-                 fontsize=9.5)
+                 fontsize=9.5, y=1.0 - 0.12 / height, va="top")
     return fig
 
 

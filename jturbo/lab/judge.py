@@ -148,26 +148,29 @@ def _has_efficiency(fit) -> bool:
 def _compressor_curves(fit, m: CompressorMap, norm: Normalisation):
     """(signed distance per point, as fraction of the normalised extent)."""
     speed, q, pr = (np.asarray(a, float) for a in (m.speed, m.mass_flow, m.pressure_ratio))
-    n = speed.size
     t = np.linspace(0.0, 1.0, N_CURVE)
+    # one curve per distinct speed (points of a line usually share it): the same curves, fewer evaluations
+    speeds, line_of = np.unique(speed, return_inverse=True)
+    k = speeds.size
     if getattr(fit, "direction", "II") == "II":
-        lo, hi = predict(fit, "flow_limits", speed)
+        lo, hi = predict(fit, "flow_limits", speeds)
         cap = FLOW_CAP * float(np.max(q))
         lo = np.where(np.isfinite(lo), np.maximum(lo, 0.0), 0.0)
         hi = np.where(np.isfinite(hi), np.minimum(hi, cap), cap)
         hi = np.where(hi > lo, hi, cap)
         cq = lo[:, None] + (hi - lo)[:, None] * t[None, :]
-        cs = np.broadcast_to(speed[:, None], cq.shape)
-        cr = np.asarray(predict(fit, "predict_pressure_ratio", cs.ravel(), cq.ravel()), float).reshape(n, N_CURVE)
+        cs = np.broadcast_to(speeds[:, None], cq.shape)
+        cr = np.asarray(predict(fit, "predict_pressure_ratio", cs.ravel(), cq.ravel()), float).reshape(k, N_CURVE)
         own = np.asarray(predict(fit, "predict_pressure_ratio", speed, q), float)
         sign = np.sign(own - pr)
     else:
         r_lo, r_hi = RATIO_RANGE[0], RATIO_RANGE[1] * float(np.max(pr))
-        cr = np.broadcast_to(r_lo + (r_hi - r_lo) * t[None, :], (n, N_CURVE))
-        cs = np.broadcast_to(speed[:, None], cr.shape)
-        cq = np.asarray(predict(fit, "predict_mass_flow", cs.ravel(), cr.ravel()), float).reshape(n, N_CURVE)
+        cr = np.broadcast_to(r_lo + (r_hi - r_lo) * t[None, :], (k, N_CURVE))
+        cs = np.broadcast_to(speeds[:, None], cr.shape)
+        cq = np.asarray(predict(fit, "predict_mass_flow", cs.ravel(), cr.ravel()), float).reshape(k, N_CURVE)
         own = np.asarray(predict(fit, "predict_mass_flow", speed, pr), float)
         sign = np.sign(own - q)
+    cq, cr = cq[line_of], cr[line_of]
     d = polyline_distance(q / norm.flow_span, pr / norm.ratio_span, cq / norm.flow_span, cr / norm.ratio_span)
     d = np.where(np.isfinite(own), d, np.nan)
     return sign * d
@@ -239,10 +242,16 @@ def turbine_errors(fit, m: TurbineMap, norm: Normalisation | None = None) -> dic
         out["mass_flow"] = (_errors(errors_pct, own, q, "relative"), every)
         t = np.linspace(0.0, 1.0, N_CURVE)
         r_lo, r_hi = RATIO_RANGE[0] + 1e-3, RATIO_RANGE[1] * float(np.max(er))
-        cr = np.broadcast_to(r_lo + (r_hi - r_lo) * t[None, :], (n, N_CURVE))
-        cs = np.broadcast_to(speed[:, None], cr.shape)
-        cv = None if vane is None else np.broadcast_to(vane[:, None], cr.shape).ravel()
-        cq = _turbine_predict_flow(fit, cs.ravel(), cr.ravel(), cv).reshape(n, N_CURVE)
+        # one curve per distinct (speed, vane position): the same curves, fewer evaluations
+        keys, line_of = np.unique(np.stack([speed, speed if vane is None else vane], axis=1), axis=0,
+                                  return_inverse=True)
+        line_of = np.ravel(line_of)
+        k = keys.shape[0]
+        cr = np.broadcast_to(r_lo + (r_hi - r_lo) * t[None, :], (k, N_CURVE))
+        cs = np.broadcast_to(keys[:, :1], cr.shape)
+        cv = None if vane is None else np.broadcast_to(keys[:, 1:], cr.shape).ravel()
+        cq = _turbine_predict_flow(fit, cs.ravel(), cr.ravel(), cv).reshape(k, N_CURVE)[line_of]
+        cr = cr[line_of]
         d = polyline_distance(er / norm.ratio_span, q / norm.flow_span, cr / norm.ratio_span, cq / norm.flow_span)
         d = np.where(np.isfinite(own), np.sign(own - q) * d, np.nan)
         out["orthogonal_distance"] = (100.0 * d, every)

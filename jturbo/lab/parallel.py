@@ -1,29 +1,36 @@
-"""Run a comparison and its figures on several CPU cores: one family (or figure) per task, in spawned
-worker processes.
+"""Run a comparison and its figures on several CPU cores, in spawned worker processes.
 
-Why processes. A warm ``jturbo compare`` spends most of its time tracing the families' solvers (Python,
-single-threaded; the compiled executables come from the persistent cache) and drawing figures
-(matplotlib, single-threaded). Neither shares a core inside one process, so the lab hands out one
-family per task to a :class:`~concurrent.futures.ProcessPoolExecutor` (``spawn`` start method: JAX is not
-fork-safe) and merges the single-family :class:`~jturbo.lab.compare.Comparison` s in the order the
-families were asked for; the figures are then rendered the same way, one figure per task. Tasks are
-taken by whichever worker is free (dynamic balancing). Every worker enables the same persistent
-compilation cache as the parent (when the parent has one), so what one process compiled the others load.
+Why processes. A warm ``jturbo compare`` spends its time tracing the families' solvers and predictions
+(Python, single-threaded; the compiled executables come from the persistent cache), running them (small
+XLA:CPU programs, mostly on one core) and drawing figures (matplotlib, single-threaded): one process
+uses about one core. Threads are no way out: two XLA:CPU executions at once in one process can deadlock
+on 2 cores (see :mod:`jturbo.cli.compare`). Workers are spawned (JAX is not fork-safe) and enable the
+parent's persistent compilation cache, so what one process compiled the others load.
 
-Cost: every worker imports JAX and matplotlib and traces its families' solvers and predictions again
-(the compiled executables come from the cache, the tracing does not), and each figure task receives
-the pickled comparison. Measured on a shared, loaded 2-core machine, two workers were slower than one
-process (README, "Performance"), so ``jturbo compare`` defaults to one process; with idle cores and
-many families the pool pays off.
+Two ways to share the work; both give the same result as the one-process
+:func:`jturbo.lab.compare.compare` (same fits, same rows in the same order), only the timings differ:
 
-The result is the same as the single-process :func:`jturbo.lab.compare.compare` (same fits, same rows in
-the same order); only the timings differ. Families passed as objects must be picklable and importable
-in the workers (registry families are passed by name).
+* :func:`compare_shared` (what ``jturbo compare`` does on 2 or more cores): THIS process and a
+  one-worker pool take units of work from one queue, costliest first (:func:`work_items`), and each draws
+  the map figure of what it fitted at once; the figures of all families together are then split between
+  the two (:func:`render_figures` with ``share=True``).
+* :func:`compare_parallel`: every unit of work is a task on a pool of N workers while this process
+  waits; the figures are rendered one per task. Each worker imports JAX and matplotlib and traces its
+  families' programs again, so on 2 cores this is slower than :func:`compare_shared`.
+
+A unit of work is one family, or a family that fits other compared families inside its own fit
+(``hybrid``) together with those members: compared in one process, in one call, their fits are reused
+(:mod:`jturbo.compressor.memo`). Families passed as objects must be picklable and importable in the
+workers for :func:`compare_parallel` (registry families are passed by name); :func:`compare_shared`
+fits them in this process.
 """
 
 from __future__ import annotations
 
+import threading
+from collections import deque
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import pandas as pd
@@ -57,10 +64,19 @@ def make_executor(workers: int) -> ProcessPoolExecutor:
                                initializer=_init_worker, initargs=(current_cache_dir(),))
 
 
-def _compare_one(m, family, protocols, options):
+def _compare_one(m, family, protocols, options, figure_folder: str | None = None, dpi: float | None = None):
+    """The comparison of one family (or a list of families, compared in one call); with ``figure_folder``
+    their map figures are drawn there at once (a family's map figure needs nothing of the others)."""
     from jturbo.lab.compare import compare
 
-    return compare(m, families=[family], protocols=protocols, **options)
+    c = compare(m, families=list(family) if isinstance(family, (list, tuple)) else [family], protocols=protocols,
+                **options)
+    if figure_folder is not None:
+        from jturbo.lab import figures
+
+        for name in c.families:
+            _render(c, figures.family_figure_name(name), figure_folder, dpi or figures.DPI)
+    return c
 
 
 def merge(comparisons, names=None):
@@ -87,7 +103,10 @@ def merge(comparisons, names=None):
     for n in names:
         for c in cs:
             failures += [f for f in c.failures if f["family"] == n]
-    settings = dict(first.settings, families=list(names))
+    family_options = {}
+    for c in cs:
+        family_options.update(c.settings.get("family_options", {}))
+    settings = dict(first.settings, families=list(names), family_options=family_options)
     timings["total_s"] = max(c.timings.get("total_s", 0.0) for c in cs)
     return Comparison(first.map, cat("metrics"), cat("sanity"), cat("residuals"),
                       {n: runs[n] for n in names}, first.plans, failures, settings, timings, grids, curves)
@@ -95,7 +114,8 @@ def merge(comparisons, names=None):
 
 def compare_parallel(m, families="all", protocols="all", *, executor: ProcessPoolExecutor, progress=False,
                      **options):
-    """:func:`jturbo.lab.compare.compare`, one family per task on ``executor`` (see the module docstring)."""
+    """:func:`jturbo.lab.compare.compare`, one unit of work per task on ``executor`` (a family, or a family
+    with the members it reuses: :func:`work_items`; see the module docstring)."""
     import sys
     import time
 
@@ -110,16 +130,149 @@ def compare_parallel(m, families="all", protocols="all", *, executor: ProcessPoo
     protocols = resolve_protocols(protocols)  # bad names fail here, before any work
     entries = resolve_families(m.kind, families)
     # registry families travel by name (the worker builds them); others as objects
-    items = [e.name if e.by_name else e.family for e in entries]
-    futures = [executor.submit(_compare_one, m, item, protocols, options) for item in items]
+    items = work_items(entries)
+    futures = [executor.submit(_compare_one, m, [entries[i].name if entries[i].by_name else entries[i].family
+                                                 for i in g], protocols, options) for g in items]
     done = []
-    with tqdm(total=len(futures), desc="compare", unit="family", file=sys.stderr, disable=not progress,
+    with tqdm(total=len(entries), desc="compare", unit="family", file=sys.stderr, disable=not progress,
               leave=False) as bar:
-        for f in futures:
+        for g, f in zip(items, futures):
             done.append(f.result())
-            bar.update(1)
+            bar.update(len(g))
     c = merge(done, [e.name for e in entries])
     c.settings["workers"] = getattr(executor, "_max_workers", None)
+    c.timings["total_s"] = time.perf_counter() - t0
+    return c
+
+
+#: relative warm run time of the registry families in a comparison (GT35V, 2-core CPU, seconds; hybrid
+#: with its members' fits reused), used only to hand out the costliest work first in
+#: :func:`compare_shared` (longest-first scheduling keeps the two processes finishing together);
+#: unknown families count 1.
+RELATIVE_COST = {"mlp": 6.0, "mls": 4.5, "ellipse": 3.0, "canova": 1.8, "hybrid": 1.5, "zslm": 1.5,
+                 "mlp_model1": 1.5, "canova_staged": 1.2, "mueller": 1.0, "jensen_kristensen": 1.0}
+
+
+def work_items(entries) -> list[tuple[int, ...]]:
+    """Indices of ``entries`` grouped into units of work, costliest first.
+
+    A family that fits other families inside its own fit (``member_families()``, e.g. ``hybrid``: Canova
+    and MLS) forms one unit with those of its members that are compared too, members first: compared in
+    one process, in one :func:`jturbo.lab.compare.compare` call, its member fits are reused
+    (:mod:`jturbo.compressor.memo`) instead of being made again in the other process."""
+    claimed: set[int] = set()
+    groups = []
+    for i, e in enumerate(entries):
+        members = getattr(e.family, "member_families", None)
+        if i in claimed or not callable(members):
+            continue
+        mine = [j for j, f in enumerate(entries) if j != i and j not in claimed and f.family is not None
+                and any(_same_family(f.family, g) for g in members())]
+        if mine:
+            groups.append(tuple(mine) + (i,))
+            claimed.update(mine + [i])
+    groups += [(i,) for i in range(len(entries)) if i not in claimed]
+
+    def cost(g):
+        return sum(RELATIVE_COST.get(entries[i].name, 1.0) for i in g)
+
+    return sorted(groups, key=lambda g: -cost(g))
+
+
+def _same_family(a, b) -> bool:
+    try:
+        return type(a) is type(b) and bool(a == b)
+    except Exception:  # noqa: BLE001 - families with array fields may not compare; then they differ
+        return False
+
+
+def compare_shared(m, families="all", protocols="all", *, executor: ProcessPoolExecutor, progress=False,
+                   figure_folder=None, dpi: float | None = None, **options):
+    """:func:`jturbo.lab.compare.compare` with the families shared between THIS process and ``executor``.
+
+    Both take the next unit of work (a family, or a family with the members it reuses:
+    :func:`work_items`) from one queue, costliest first, whenever they are free, so with a one-worker pool two cores fit at once and neither waits for the other. A
+    feeder thread hands families to the pool and waits for them; it runs no JAX computation itself (two
+    XLA executions in one process can deadlock, see :mod:`jturbo.cli.compare`). Families passed as
+    objects are fitted here (they may not be importable in the worker). When the worker process dies,
+    its family is fitted here. The result equals the one-process comparison (same rows, same order).
+
+    ``figure_folder``: whoever fitted a family also draws its map figure
+    (:func:`jturbo.lab.figures.family_figure_name`) into that existing folder right away, so the figures
+    of one family are drawn while the other process still fits; pass the names to
+    :func:`jturbo.lab.report.write_report` (``drawn=``) so that it does not draw them again.
+    """
+    import sys
+    import time
+
+    from tqdm import tqdm
+
+    from jturbo.api import load_map
+    from jturbo.compressor.memo import reuse_fits
+    from jturbo.lab.compare import resolve_families
+    from jturbo.lab.protocols import resolve_protocols
+
+    t0 = time.perf_counter()
+    m = load_map(m)
+    protocols = resolve_protocols(protocols)
+    entries = resolve_families(m.kind, families)
+    folder = None if figure_folder is None else str(figure_folder)
+    items = work_items(entries)
+    shared = deque(g for g in items if all(entries[i].by_name for i in g))
+    local_only = deque(g for g in items if not all(entries[i].by_name for i in g))
+    lock = threading.Lock()
+    done: dict[int, object] = {}
+    errors: list[BaseException] = []
+    bar = tqdm(total=len(entries), desc="compare", unit="family", file=sys.stderr, disable=not progress,
+               leave=False)
+
+    def take(*queues):
+        with lock:
+            for q in queues:
+                if q:
+                    return q.popleft()
+        return None
+
+    def finish(g, c):
+        with lock:
+            for i in g:
+                done[i] = c
+            bar.update(len(g))
+
+    def feeder():
+        while not errors:
+            g = take(shared)
+            if g is None:
+                return
+            try:
+                names = [entries[i].name for i in g]
+                finish(g, executor.submit(_compare_one, m, names, protocols, options, folder, dpi).result())
+            except BrokenProcessPool:  # the worker died: this process fits the rest
+                with lock:
+                    shared.appendleft(g)
+                return
+            except BaseException as e:  # noqa: BLE001 - re-raised in the caller's thread
+                errors.append(e)
+                return
+
+    thread = threading.Thread(target=feeder, name="jturbo-compare-feeder", daemon=True)
+    thread.start()
+    try:
+        with reuse_fits():  # one scope for everything fitted here (see jturbo.compressor.memo)
+            while True:
+                while not errors and (g := take(local_only, shared)) is not None:
+                    fams = [entries[i].name if entries[i].by_name else entries[i].family for i in g]
+                    finish(g, _compare_one(m, fams, protocols, options, folder, dpi))
+                thread.join()
+                if errors or not shared:  # shared left over only when the worker died
+                    break
+    finally:
+        bar.close()
+    if errors:
+        raise errors[0]
+    parts = list({id(c): c for c in (done[i] for i in range(len(entries)))}.values())
+    c = merge(parts, [e.name for e in entries])
+    c.settings["workers"] = "shared"
     c.timings["total_s"] = time.perf_counter() - t0
     return c
 
@@ -142,7 +295,7 @@ def warm_up() -> bool:
     the worker then starts while this process is still fitting)."""
     import matplotlib.figure  # noqa: F401
 
-    from jturbo.lab import figures  # noqa: F401
+    from jturbo.lab import compare, figures  # noqa: F401
 
     return True
 
@@ -155,8 +308,6 @@ def render_figures(c, folder, names, *, executor: ProcessPoolExecutor, dpi: floa
     as ONE task (the comparison is pickled once): with a one-worker pool, two cores draw at once.
     """
     if share:
-        from concurrent.futures.process import BrokenProcessPool
-
         remote, local = list(names[0::2]), list(names[1::2])  # names come costliest first
         try:
             future = executor.submit(_render_many, c, remote, str(folder), dpi) if remote else None

@@ -265,8 +265,11 @@ def write_csv(df: pd.DataFrame, path, *, overwrite: bool = True) -> Path:
 
 def write_report(c: Comparison, folder, *, figures: bool = True, command: str | None = None,
                  path: str | None = None, dpi: float | None = None, progress=None, executor=None,
-                 share_figures: bool = False) -> list[Path]:
+                 share_figures: bool = False, drawn=()) -> list[Path]:
     """Write every file of the module docstring into the existing ``folder``; returns the paths.
+
+    ``drawn``: names of figures already drawn into ``folder`` (e.g. by
+    :func:`jturbo.lab.parallel.compare_shared`): listed and linked, not drawn again.
 
     ``executor``: a process pool (:func:`jturbo.lab.parallel.make_executor`) to render the figures in
     parallel; ``share_figures``: this process draws every second figure itself meanwhile
@@ -286,13 +289,19 @@ def write_report(c: Comparison, folder, *, figures: bool = True, command: str | 
         from jturbo.plot import save_figure
 
         names = figs.figure_names(c)
+        drawn = set(drawn)
+        missing = [n for n in drawn if n in names and not (folder / n).is_file()]
+        if missing:
+            raise FileNotFoundError(2, "figure said to be drawn is not in the folder", str(folder / missing[0]))
+        written += [folder / n for n in names if n in drawn]
+        todo = [n for n in names if n not in drawn]
         if executor is not None:
             from jturbo.lab.parallel import render_figures
 
-            written += render_figures(c, folder, names, executor=executor, dpi=dpi or figs.DPI, progress=progress,
+            written += render_figures(c, folder, todo, executor=executor, dpi=dpi or figs.DPI, progress=progress,
                                       share=share_figures)
         else:
-            for name in names:
+            for name in todo:
                 written.append(save_figure(figs.figure_by_name(c, name), folder / name, dpi=dpi or figs.DPI,
                                            overwrite=True))
                 if progress is not None:

@@ -121,3 +121,19 @@ def test_gt35v_in_map_and_sanity(gt35v, hybrid_fit):
 def test_bad_band_raises():
     with pytest.raises(FamilyError, match="band"):
         Hybrid(band=0.0)
+
+
+def test_inside_a_comparison_scope_the_members_fits_are_reused(gt35v, hybrid_fit):
+    """The lab fits canova and mls on a training set before hybrid does: hybrid takes those fits
+    (jturbo.compressor.memo) and its result is the fresh fit's, to the last bit."""
+    from jturbo.compressor import memo
+
+    with memo.reuse_fits():
+        memo.fit_once(Canova(), gt35v, "II")
+        memo.fit_once(MLS(), gt35v, "II")
+        before = memo.stats()
+        reused = Hybrid().fit(gt35v)
+        after = memo.stats()
+    assert after["hits"] - before["hits"] == 2 and after["misses"] == before["misses"]
+    for a, b in zip(jax.tree_util.tree_leaves(reused.params), jax.tree_util.tree_leaves(hybrid_fit.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

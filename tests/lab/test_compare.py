@@ -89,21 +89,31 @@ def test_an_exact_family_is_judged_exact_under_every_protocol(comparison):
         # the polyline through 513 samples of a curved line: chord error only
         assert rows(comparison, fam, output="orthogonal_distance").max_pct.max() < 1e-3
     assert comparison.runs["quadratic_test"].mode.startswith("batched")
-    assert comparison.runs["spy_test"].mode == "loop"  # its own fit: not batchable
+    # its own fit: not batchable; drop_lowest / drop_highest train on the loso folds of the end lines
+    assert comparison.runs["spy_test"].mode == "loop (7 fits; 2 equal training sets reused)"
 
 
 def test_the_judged_points_were_never_fitted(synth, comparison):
-    """Spy records the maps its fit was given, in split order (in_map, drop_*, every loso fold)."""
+    """Spy records the maps its fit was given, in split order (in_map, drop_*, every loso fold); a
+    training set equal to an earlier one (drop_lowest = the loso fold of the lowest line, drop_highest
+    that of the top line) is not fitted again (jturbo.compressor.memo)."""
     splits = [s for p in POINT_PROTOCOLS for s in plan(synth, p).splits]
-    assert len(comparison.seen) == len(splits) == 4 + N_LINES
+    assert len(splits) == 4 + N_LINES
+    distinct = []
+    for s in splits:
+        if not any(np.array_equal(s.fit, d) for d in distinct):
+            distinct.append(s.fit)
+    assert len(comparison.seen) == len(distinct) == 2 + N_LINES
     pts = np.column_stack([synth.speed, synth.mass_flow, synth.pressure_ratio])
-    for s, seen in zip(splits, comparison.seen):
-        got = {tuple(r) for r in np.column_stack([seen.speed, seen.mass_flow, seen.pressure_ratio])}
+    seen_sets = [{tuple(r) for r in np.column_stack([m.speed, m.mass_flow, m.pressure_ratio])}
+                 for m in comparison.seen]
+    assert seen_sets == [{tuple(r) for r in pts[d]} for d in distinct]
+    for s in splits:
         fitted = {tuple(r) for r in pts[s.fit]}
         judged = {tuple(r) for r in pts[s.judge]}
-        assert got == fitted
+        assert seen_sets.count(fitted) == 1
         if s.protocol != "in_map":
-            assert not (got & judged) and judged
+            assert not (fitted & judged) and judged
 
 
 @pytest.mark.parametrize("batch", [True, False])
