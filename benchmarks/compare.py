@@ -7,10 +7,10 @@
 - warm: fresh processes with that cache filled by the cold run (the normal case from the second
   ``jturbo compare`` on): compiled executables are loaded, tracing remains.
 
-Each run is the real command line (``jturbo compare MAP --out DIR --json``, figures and
-report included) in a subprocess; the table gives wall time and the CPU time of the subprocess (user +
-system; on a shared machine the CPU time is the steadier number). A second table measures the batched
-``loso`` refits of :mod:`jturbo.lab.batched` against one-by-one fits, for a family that keeps the base
+Each run is the real command line (``python -m jturbo compare MAP --out DIR --json``, figures and
+report included) in a subprocess; the table gives wall time and the CPU time of the subprocess and its
+helper process (user + system; on a shared machine the CPU time is the steadier number). A second
+table measures the batched ``loso`` refits of :mod:`jturbo.lab.batched` against one-by-one fits, for a family that keeps the base
 contract's joint fit (a small analytic Model II family defined here), in one process: first call
 (compile + run) and repeated calls (run only).
 
@@ -38,8 +38,7 @@ def run_command(map_path: Path, cache: Path, out: Path) -> dict:
     env = dict(os.environ, JTURBO_JAX_CACHE=str(cache))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    cmd = [sys.executable, "-c", "import sys; from jturbo.cli import main; sys.exit(main(sys.argv[1:]))",
-           "compare", str(map_path), "--out", str(out), "--json"]
+    cmd = [sys.executable, "-m", "jturbo", "compare", str(map_path), "--out", str(out), "--json"]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=REPO)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)

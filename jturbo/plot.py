@@ -38,7 +38,6 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, PathPatch
 from matplotlib.path import Path as MplPath
 from matplotlib.ticker import MaxNLocator
-from scipy.interpolate import PchipInterpolator
 
 from jturbo.errors import JturboError
 from jturbo.maps import AbstractMap, CompressorMap, TurbineMap, group_speed_lines
@@ -278,6 +277,8 @@ def efficiency_grid(m: CompressorMap, *, n_s: int = 81, n_between: int = 10
     interpolation; rows ``0, n_between, 2 n_between, …`` lie exactly on the measured speed lines.
     Raises :class:`JturboError` when the map has no efficiency or fewer than 2 speed lines.
     """
+    from scipy.interpolate import PchipInterpolator  # here: scipy.interpolate takes ~0.5 s to import
+
     _require_compressor(m, "efficiency_grid")
     if m.efficiency is None:
         raise JturboError(f"map {m.meta.name!r} has no efficiency column: no efficiency grid")

@@ -142,35 +142,33 @@ def run(args) -> int:
     out = Path(args.out)
     _check_out(out, args.force)
     cache = enable_compilation_cache()
-    from jturbo.io import read_map
-    from jturbo.lab.compare import compare
-    from jturbo.lab.figures import family_figure_name, figure_names
-    from jturbo.lab.report import write_report
-
-    from jturbo.lab.parallel import make_executor
-    from jturbo.lab.protocols import resolve_protocols
-
-    path = input_path(args)
-    m = read_map(path, format=args.format, kind=args.kind)
-    warn_all(m)
-    resolve_protocols(args.protocols)  # a bad name fails before any work
     workers = args.workers
     if workers < 1:
         raise JturboError(f"--workers must be >= 1, got {workers}")
+    from jturbo.lab.parallel import make_executor, warm_up
+
     executor = make_executor(workers) if workers > 1 else None
-    # one helper process, started now (it imports while this process fits): fits and draws beside this one
-    figure_pool = None
-    if executor is None and (os.cpu_count() or 1) >= 2:
-        from jturbo.lab.parallel import warm_up
-
-        figure_pool = make_executor(1)
-        figure_pool.submit(warm_up)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.tmp."))
+    # one helper process, started first (it imports while this one reads the map and starts fitting):
+    # it fits families and draws figures beside this one
+    helper = make_executor(1) if executor is None and (os.cpu_count() or 1) >= 2 else None
+    if helper is not None:
+        helper.submit(warm_up)
+    tmp = None
     try:
-        if figure_pool is not None:  # this process and the figure process fit families side by side
-            from jturbo.lab.parallel import compare_shared
+        from jturbo.io import read_map
+        from jturbo.lab.compare import compare
+        from jturbo.lab.figures import family_figure_name, figure_names
+        from jturbo.lab.parallel import compare_shared
+        from jturbo.lab.protocols import resolve_protocols
+        from jturbo.lab.report import write_report
 
-            c = compare_shared(m, families=args.families, protocols=args.protocols, executor=figure_pool,
+        path = input_path(args)
+        m = read_map(path, format=args.format, kind=args.kind)
+        warn_all(m)
+        resolve_protocols(args.protocols)  # a bad name fails before any work
+        tmp = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.tmp."))
+        if helper is not None:  # this process and the helper fit families side by side
+            c = compare_shared(m, families=args.families, protocols=args.protocols, executor=helper,
                                progress=True, direction=args.direction, batch=not args.no_batch,
                                figure_folder=None if args.no_figures else tmp)
             drawn = set() if args.no_figures else {family_figure_name(f) for f in c.families}
@@ -184,15 +182,15 @@ def run(args) -> int:
         with tqdm(total=n_fig, desc="figures", file=sys.stderr, leave=False, disable=n_fig == 0) as bar:
             write_report(c, tmp, figures=not args.no_figures, path=str(path),
                          command="jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None,
-                         progress=lambda name: bar.update(1), executor=executor or figure_pool,
-                         share_figures=figure_pool is not None, drawn=drawn)
+                         progress=lambda name: bar.update(1), executor=executor or helper,
+                         share_figures=helper is not None, drawn=drawn)
         os.chmod(tmp, 0o755 & ~_umask())
         _move_into_place(tmp, out)
     finally:
-        for pool in (executor, figure_pool):
+        for pool in (executor, helper):
             if pool is not None:
                 pool.shutdown(wait=True, cancel_futures=True)
-        if tmp.exists():
+        if tmp is not None and tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     for f in c.failures:
         warn(f"FAILED: {f['family']} / {f['protocol']} / {f['what']}: {f['message']}")

@@ -151,6 +151,39 @@ shared with other jobs: 1.7–1.8 s against 1.1–1.4 s for the default trend (t
 with 32 starts 1.6 s and 0.99 % LOSO, with 16 starts 1.13 %). The thesis'
 ±1 % is met inside the map and between lines, not for a line extrapolated upward: the GT35V top line
 chokes steeply at a lower flow than the lines below predict.
+
+Rules tried for the line above the map and not adopted (lab ``loso``, pressure-ratio RMS of the *top*
+line left out, default in the first column; every rule evaluated with the left-out line unseen, on
+GT35V / HECC vaneless baseline / Eckardt A / Eckardt O / HECC TD00 / NPSS axi3_2 / HECC vaned diffuser
+/ GSPy radcomp10; interior and lower lines are unchanged by all of them, the trend on the map being
+Canova's):
+
+=================================================================  =====================================================
+rule                                                               top line [%]
+=================================================================  =====================================================
+default (similarity above the map)                                 5.65 0.83 2.20 1.74 0.88 2.46 6.76 6.06
+saturating line end q_end = Q tanh((e0 + e1 N)/Q) fitted to the    6.84 1.04 3.35 1.71 1.18 2.13  –    –
+  lines' Pi = 1 flows (the similarity trend's x)
+frozen Canova, flow scaled by the choke-flow growth (N/N_top)^p,   5.23 0.33 1.43 1.00 1.05 5.29 30.8 11.9
+  p = local log-slope of the top two lines' largest flows in [0, 1]
+Canova's top line scaled: flow (N/N_top)^p, head (N/N_top)^p_h,   4.73 1.39 1.78 0.71 2.08 11.3 6.27 11.9
+  p, p_h local log-slopes of the top two lines (largest flow, head)
+  the same, p <= 1 and p_h <= 2 (similarity bounds)                4.73 0.61 1.78 0.71 0.87 11.3 48.7 7.60
+similarity shape frozen at the top line (n_e = 1 above)            7.32 0.25 1.19 0.88 0.90  –    –    –
+similarity cubic in x (4 x 3 coefficients)                         4.27 3.65 0.79 1.89 0.83 7.89 6.97 12.4
+similarity rational in x (pole in x quadratic in speed)            19.3 0.52 12.1 1.02 1.24 7.34 11.9  –
+similarity anchored to the Canova top line along constant x        6.22 0.70 1.41 2.24 0.79 3.04 6.34 6.64
+similarity weighted towards the top lines, exp(-(1-n)/spacing)     5.93 0.47 2.20 1.74 0.68 10.8 38.1  –
+per fold, the trend that best predicts the fold's own top line     5.65 0.83 2.20 1.74 1.05 2.46 6.76 11.9
+  from the lines below it (default vs the choke-scaled Canova)
+=================================================================  =====================================================
+
+No rule improves the top line of every map; the inner validation chooses wrongly on GT35V (the fold's
+top line 119 krpm is predicted better by the similarity trend, 3.6 % vs 5.7 %, the 133 krpm line worse)
+and on radcomp10. The choke flow growth of the next line is what decides: with the frozen Canova shape
+of the GT35V top training line, a flow scale of 0.95 x proportional to speed (measured: 0.944) gives
+2.3 %, 0.97 gives 6.3 %; the top two training lines give 0.965 (5.2 %), global affine / concave
+quadratic / saturating-exponential fits of all the lines' largest flows 1.03 / 0.98 / 1.00.
 """
 
 from __future__ import annotations

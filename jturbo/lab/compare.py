@@ -13,7 +13,11 @@ How a comparison runs. The map's :mod:`~jturbo.lab.protocols` plans say which po
 For every family, the fits of all point protocols (``in_map``, ``drop_*`` and every ``loso`` fold) are
 run together — as one vmapped batch (:mod:`jturbo.lab.batched`) when the family's fit allows it, else
 one ``family.fit(m.select(fit_mask))`` after the other; ``physics`` reuses the ``in_map`` fit (both fit
-all points). Every fit is given only its fitted points, as a map of its own. Predictions of each fit on
+all points). Every fit is given only its fitted points, as a map of its own. A training set equal to
+one fitted before in the same comparison (``drop_lowest`` is the ``loso`` fold of the lowest line,
+``drop_highest`` that of the top line) is fitted once and its fit reused, as are the member fits of a
+family that fits other compared families inside its own (``hybrid``: Canova and MLS), see
+:mod:`jturbo.compressor.memo`; the run's ``mode`` says how many. Predictions of each fit on
 every map point give the pointwise errors (:mod:`jturbo.lab.judge`); each protocol is judged on its
 judged points only (``loso``: every point once, by the fold that left its line out).
 
@@ -513,7 +517,8 @@ def compare(m: AbstractMap, families="all", protocols="all", *, direction: str =
             sanity scores; ``"default"`` uses :func:`default_sanity`; ``None`` only the lab's own check.
         curves: compute the numbers the figures draw (:mod:`jturbo.lab.curves`) right after each family.
         workers: > 1 runs one family per task in that many spawned processes (:mod:`jturbo.lab.parallel`);
-            the result is the same.
+            the result is the same. (``jturbo compare`` instead shares the families between this
+            process and one helper process: :func:`jturbo.lab.parallel.compare_shared`.)
         executor: a process pool to use instead (e.g. shared with :func:`jturbo.lab.report.write_report`).
         **plan_options: passed to :func:`jturbo.lab.protocols.plan` (``min_fit_lines``, grid options).
     """

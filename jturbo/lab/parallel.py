@@ -37,6 +37,8 @@ import pandas as pd
 
 
 def _init_worker(cache_dir: str | None):
+    import atexit
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,6 +46,24 @@ def _init_worker(cache_dir: str | None):
         from jturbo.cli.compare import enable_compilation_cache
 
         enable_compilation_cache(cache_dir)
+    import jax  # noqa: F401  (its exit handlers are registered before ours, so ours runs first)
+
+    atexit.register(_exit_now)
+
+
+def _exit_now():
+    """A worker's last act: exit without the interpreter's teardown (with JAX loaded it takes ~0.6 s,
+    which the parent waits for). Safe here: results went back through the pool's pipe synchronously,
+    the worker writes files only atomically inside its tasks, and stdout/stderr are flushed."""
+    import os
+    import sys
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed stream has nothing to flush
+            pass
+    os._exit(0)
 
 
 def current_cache_dir() -> str | None:
