@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from jturbo import __version__
@@ -59,3 +60,24 @@ def main(argv: list[str] | None = None) -> int:
         return error(str(e))
     except OSError as e:  # FileNotFoundError, PermissionError, IsADirectoryError, ...
         return error(_os_message(e))
+
+
+def console_main() -> None:
+    """Entry point of the installed ``jturbo`` script and of ``python -m jturbo``: :func:`main` on
+    ``sys.argv[1:]``, then exit with its code without the interpreter's teardown, which takes 0.5-1 s
+    once JAX has loaded compiled programs. Safe because a command returns only after every file it wrote
+    is closed (atomic writes) and its helper processes are shut down and collected; logging, stdout and
+    stderr are flushed here. An exception escaping :func:`main` (a bug) takes the normal way out, with
+    its traceback."""
+    import gc
+    import logging
+
+    code = main(sys.argv[1:])
+    gc.collect()  # finalizers of closed pools and files (multiprocessing's semaphores among them)
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more can be written to it
+            pass
+    os._exit(code if isinstance(code, int) else EXIT_ERROR)

@@ -170,18 +170,45 @@ def _vmapped_limits(family: AbstractCompressorFamily):
     return jax.jit(jax.vmap(family.flow_limits, in_axes=(None, None, 0)))
 
 
-#: prediction calls are padded to the next of these sizes (one compilation per family, method and bucket).
-#: Few, large buckets (x4 apart): evaluating 4096 points costs well under a millisecond for the closed-form
-#: families, while every extra bucket costs a trace + compile (~50 ms) in each new process; x4 keeps the
-#: padding waste small for the costly predictions (MLS solves a local system per point).
-PREDICT_BUCKETS = (4096, 16384, 65536, 262144, 1048576)
+#: predictions of up to ``PREDICT_CHUNKS x PREDICT_CHUNK`` points run as chunks of ``PREDICT_CHUNK``
+#: points (the last one padded with copies of the last point), so that ONE compiled program per family and
+#: method serves the lab's judging, sanity grid and figure curves alike: every extra shape costs a trace
+#: and a compilation (or cache load) in each new process (~0.05 s for the closed-form families, ~0.2 s for
+#: MLS), while 4096 points cost well under a millisecond to evaluate for the closed-form families. Larger
+#: calls are padded to the next of ``PREDICT_BUCKETS`` and run at once (fewer dispatches). Each point is
+#: evaluated independently (vmap), so chunking does not change the values.
+PREDICT_CHUNK = 4096
+PREDICT_CHUNKS = 16
+PREDICT_BUCKETS = (65536, 262144, 1048576)
 
 
 def _predict_bucket(n: int) -> int:
+    """The padded size of a prediction call of ``n`` points (a multiple of the chunk up to the chunked
+    range, then the next bucket)."""
+    if n <= 0:
+        return 0
+    if n <= PREDICT_CHUNK * PREDICT_CHUNKS:
+        return -(-n // PREDICT_CHUNK) * PREDICT_CHUNK
     for b in PREDICT_BUCKETS:
         if n <= b:
-            return b if n > 0 else 0
+            return b
     return n
+
+
+def _evaluate(fn, *arrays):
+    """``fn`` (a vmapped, jitted prediction taking 1-D arrays) on equal-length numpy arrays, padded and
+    chunked as described at :data:`PREDICT_CHUNK`; numpy output(s) of length n. Chunks run one after the
+    other, each finished before the next is dispatched (one XLA execution at a time)."""
+    n = arrays[0].shape[0]
+    size = _predict_bucket(n)
+    if size > n:
+        arrays = [np.concatenate([a, np.full(size - n, a[-1])]) for a in arrays]
+    step = PREDICT_CHUNK if size <= PREDICT_CHUNK * PREDICT_CHUNKS else size
+    parts = [jax.tree_util.tree_map(np.asarray, fn(*(jnp.asarray(a[i:i + step]) for a in arrays)))
+             for i in range(0, size, step)]
+    if len(parts) == 1:
+        return jax.tree_util.tree_map(lambda x: x[:n], parts[0])
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
 
 
 @dataclass
@@ -227,14 +254,11 @@ class CompressorFit:
         # numpy for the broadcasting and padding: eager jnp ops would compile once per input shape
         speed, x = np.broadcast_arrays(np.asarray(speed, float), np.asarray(x, float))
         shape = speed.shape
-        s, q = speed.ravel(), x.ravel()
-        n = s.shape[0]
-        size = _predict_bucket(n)
-        if size > n:  # pad to a bucket size so that calls of similar size share one compilation
-            s = np.concatenate([s, np.full(size - n, s[-1])])
-            q = np.concatenate([q, np.full(size - n, q[-1])])
-        out = _vmapped(self.family, method)(self.params, self.scales, jnp.asarray(s), jnp.asarray(q))
-        return np.asarray(out)[:n].reshape(shape)
+        if speed.size == 0:
+            return np.zeros(shape)
+        fn = _vmapped(self.family, method)
+        out = _evaluate(lambda s, q: fn(self.params, self.scales, s, q), speed.ravel(), x.ravel())
+        return np.asarray(out).reshape(shape)
 
     def predict_pressure_ratio(self, speed, mass_flow) -> np.ndarray:
         return self._call("pressure_ratio", speed, mass_flow)
@@ -250,12 +274,12 @@ class CompressorFit:
         return self._call("efficiency", speed, mass_flow)
 
     def flow_limits(self, speed) -> tuple[np.ndarray, np.ndarray]:
-        speed = np.atleast_1d(np.asarray(speed, float))
-        n = speed.shape[0]
-        size = _predict_bucket(n)
-        s = jnp.asarray(np.concatenate([speed, np.full(size - n, speed[-1])]) if size > n else speed)
-        lo, hi = _vmapped_limits(self.family)(self.params, self.scales, s)
-        return np.asarray(lo)[:n], np.asarray(hi)[:n]
+        speed = np.atleast_1d(np.asarray(speed, float)).ravel()
+        if speed.size == 0:
+            return np.zeros(0), np.zeros(0)
+        fn = _vmapped_limits(self.family)
+        lo, hi = _evaluate(lambda s: fn(self.params, self.scales, s), speed)
+        return np.asarray(lo), np.asarray(hi)
 
     def speed_line(self, speed: float, n: int = 60, flow_max: float | None = None) -> dict:
         """A predicted speed line from zero flow to the family's flow limit (or ``flow_max``).

@@ -28,7 +28,6 @@ that have a measurement of that output. :func:`summarize` gives the statistics o
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,26 +98,6 @@ def _pad_size(n: int) -> int:
     return int(np.ceil(n / PAD_SIZES[-1]) * PAD_SIZES[-1])
 
 
-@functools.lru_cache(maxsize=None)
-def _jit_flow_limits(family):
-    import jax
-
-    return jax.jit(jax.vmap(family.flow_limits, in_axes=(None, None, 0)))
-
-
-def _flow_limits(fit, speed):
-    """A compressor fit's flow limits, jitted (``CompressorFit.flow_limits`` runs op by op)."""
-    family, params, scales = (getattr(fit, k, None) for k in ("family", "params", "scales"))
-    if family is None or params is None or scales is None or not callable(getattr(family, "flow_limits", None)):
-        return fit.flow_limits(speed)
-    try:
-        hash(family)
-    except TypeError:
-        return fit.flow_limits(speed)
-    lo, hi = _jit_flow_limits(family)(params, scales, speed)
-    return np.asarray(lo), np.asarray(hi)
-
-
 def predict(fit, method: str, *arrays) -> np.ndarray:
     """``getattr(fit, method)(*arrays)`` on 1-D arrays padded to :data:`PAD_SIZES` (copies of the first
     value), result sliced back; works for any fitted model with vectorised predict methods."""
@@ -127,7 +106,7 @@ def predict(fit, method: str, *arrays) -> np.ndarray:
     arrays = [np.broadcast_to(a, (n,)) if a.size == 1 else a for a in arrays]
     size = _pad_size(n)
     padded = [np.concatenate([a, np.full(size - n, a[0])]) for a in arrays]
-    out = _flow_limits(fit, padded[0]) if method == "flow_limits" else getattr(fit, method)(*padded)
+    out = getattr(fit, method)(*padded)
     if isinstance(out, tuple):
         return tuple(np.asarray(o, float)[:n] for o in out)
     return np.asarray(out, float)[:n]

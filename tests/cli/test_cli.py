@@ -133,3 +133,14 @@ def test_installed_script_on_a_bad_file_exits_2_without_traceback(tmp_path):
     assert r.returncode == 2
     assert "jturbo: error:" in r.stderr and "line 4" in r.stderr and "'oops' is not a number" in r.stderr
     assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_python_m_jturbo_flushes_its_output_and_returns_the_exit_code():
+    """``python -m jturbo`` (like the installed script) exits without the interpreter's teardown
+    (jturbo.cli.console_main): what it printed into a pipe must still arrive, with the right code."""
+    r = subprocess.run([sys.executable, "-m", "jturbo", "info"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "speed lines     7" in r.stdout and r.stdout.rstrip().endswith("warnings: none")
+    r = subprocess.run([sys.executable, "-m", "jturbo", "info", "no-such-file.csv"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2 and "jturbo: error:" in r.stderr and "no-such-file.csv" in r.stderr
