@@ -211,9 +211,10 @@ def compare_shared(m, families="all", protocols="all", *, executor: ProcessPoolE
     """:func:`jturbo.lab.compare.compare` with the families shared between THIS process and ``executor``.
 
     Both take the next unit of work (a family, or a family with the members it reuses:
-    :func:`work_items`) from one queue, costliest first, whenever they are free, so with a one-worker pool two cores fit at once and neither waits for the other. A
-    feeder thread hands families to the pool and waits for them; it runs no JAX computation itself (two
-    XLA executions in one process can deadlock, see :mod:`jturbo.cli.compare`). Families passed as
+    :func:`work_items`) from one queue, costliest first, whenever they are free, so with a one-worker
+    pool two cores fit at once and neither waits for the other. A feeder thread hands the units to the
+    pool and waits for them; it runs no JAX computation itself (two XLA executions in one process can
+    deadlock, see :mod:`jturbo.cli.compare`). Families passed as
     objects are fitted here (they may not be importable in the worker). When the worker process dies,
     its family is fitted here. The result equals the one-process comparison (same rows, same order).
 
