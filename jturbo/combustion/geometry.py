@@ -17,18 +17,12 @@ analysis code outside a fit does not trigger a JAX compilation per array shape.
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jturbo.arrays import array_namespace
 from jturbo.traces import EngineGeometry
 
 DEG = np.pi / 180.0
-
-
-def array_namespace(*args):
-    """``jax.numpy`` if any leaf of ``args`` is a JAX array or tracer, else ``numpy``."""
-    return jnp if any(isinstance(x, jax.Array) for x in jax.tree_util.tree_leaves(args)) else np
 
 
 def piston_position(theta_deg, geom: EngineGeometry):

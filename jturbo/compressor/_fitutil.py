@@ -64,10 +64,12 @@ def _scale_tree(tree, factor):
 
 def prior_rows(params: dict, weights: dict):
     """(centre, weight) flat arrays in ``ravel_pytree`` order of ``params`` and of the matching weights."""
-    import jax
-    import jax.numpy as jnp
-    from jax.flatten_util import ravel_pytree
+    return ravel_np(params), ravel_np(weights)
 
-    centre, _ = ravel_pytree(jax.tree_util.tree_map(jnp.asarray, params))
-    w, _ = ravel_pytree(jax.tree_util.tree_map(lambda a: jnp.asarray(a, float), weights))
-    return np.asarray(centre), np.asarray(w)
+
+def ravel_np(tree) -> np.ndarray:
+    """The flat float vector of ``jax.flatten_util.ravel_pytree(tree)`` (same order), computed in numpy."""
+    import jax
+
+    leaves = jax.tree_util.tree_leaves(tree)
+    return np.concatenate([np.ravel(np.asarray(a, float)) for a in leaves]) if leaves else np.zeros(0)

@@ -138,18 +138,21 @@ def solve(residual, to_physical, z0, data, weights, *, max_steps: int, **lsq) ->
 
     res = least_squares(residual, z0, data, weights=weights, max_steps=max_steps, **lsq)
     ctx = data["ctx"]
-    z = jax.tree_util.tree_map(jnp.asarray, res.params)
+    z = jax.tree_util.tree_map(lambda a: np.asarray(a, float), res.params)
     params, J = _physical_and_jacobian(to_physical)(z, ctx)
     params = jax.tree_util.tree_map(np.asarray, params)
-    zflat, _ = ravel_pytree(z)
-    pflat, unravel_p = ravel_pytree(jax.tree_util.tree_map(jnp.asarray, params))
+    # flat sizes and the std tree in numpy (the order of ``ravel_pytree``): no eager JAX operations here
+    n_z = sum(np.size(a) for a in jax.tree_util.tree_leaves(z))
+    leaves, treedef = jax.tree_util.tree_flatten(params)
+    n_p = sum(np.size(a) for a in leaves)
     cov = getattr(res, "covariance", None)
-    if cov is None or np.shape(cov) != (zflat.size, zflat.size):
-        std_flat = np.full(pflat.size, np.nan)
+    if cov is None or np.shape(cov) != (n_z, n_z):
+        std_flat = np.full(n_p, np.nan)
     else:
         J = np.asarray(J)
         std_flat = np.sqrt(np.clip(np.diag(J @ np.asarray(cov) @ J.T), 0.0, None))
-    std = jax.tree_util.tree_map(np.asarray, unravel_p(jnp.asarray(std_flat)))
+    ends = np.cumsum([np.size(a) for a in leaves])[:-1]
+    std = treedef.unflatten([piece.reshape(np.shape(a)) for piece, a in zip(np.split(std_flat, ends), leaves)])
     return Solved(res, params, std)
 
 

@@ -37,9 +37,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jturbo.arrays import array_namespace
 from jturbo.compressor import _greybox as gb
 from jturbo.compressor import rational_fit as rfit
 from jturbo.compressor import rational_flow as rf
@@ -92,9 +92,10 @@ def eff_to_physical(z: dict, ctx: dict) -> dict:
     out = {}
     for k in POWER_KEYS:
         p = POWER_EXPONENTS[k]
-        j = jnp.arange(1, 4)
+        xp = array_namespace(z[k], ctx)
+        j = np.arange(1, 4)
         c = z[k] * ctx["P_ref"] / (ctx["m_ref"] ** p * ctx["ma_ref"] ** j)
-        out[k] = jnp.concatenate([jnp.atleast_1d(ctx["c0"][k]), c])
+        out[k] = xp.concatenate([xp.atleast_1d(ctx["c0"][k]), c])
     return out
 
 
@@ -136,7 +137,7 @@ def initial_eff_internal(m: CompressorMap, scales, refs: dict) -> dict:
     A = np.column_stack(cols) / P[:, None]
     sol, *_ = np.linalg.lstsq(A, np.ones_like(P), rcond=None)
     sol = sol.reshape(4, 3)
-    return {k: jnp.asarray(sol[i]) for i, k in enumerate(POWER_KEYS)}
+    return {k: np.asarray(sol[i]) for i, k in enumerate(POWER_KEYS)}
 
 
 def eff_internal_from_physical(eff: dict, refs: dict) -> dict:
@@ -144,8 +145,8 @@ def eff_internal_from_physical(eff: dict, refs: dict) -> dict:
     for k in POWER_KEYS:
         p = POWER_EXPONENTS[k]
         j = np.arange(1, 4)
-        out[k] = jnp.asarray(np.asarray(eff[k], float)[1:] * refs["m_ref"] ** p * refs["ma_ref"] ** j
-                             / refs["P_ref"])
+        out[k] = np.asarray(np.asarray(eff[k], float)[1:] * refs["m_ref"] ** p * refs["ma_ref"] ** j
+                            / refs["P_ref"])
     return out
 
 
@@ -153,10 +154,10 @@ def fit_efficiency(m: CompressorMap, scales, flow: dict, lines: gb.LineTable, *,
                    c0: dict | None = None, z0: dict | None = None, **lsq) -> gb.Solved:
     """Least squares of the efficiency error on all points (c_i0 held at ``c0``, default 0)."""
     refs = eff_refs(m, scales, lines)
-    ctx = dict(refs, c0={k: jnp.asarray(0.0 if c0 is None else c0[k]) for k in POWER_KEYS})
+    ctx = dict(refs, c0={k: np.asarray(0.0 if c0 is None else c0[k], float) for k in POWER_KEYS})
     z0 = initial_eff_internal(m, scales, refs) if z0 is None else z0
     pts = gb.padded_points(m)
-    data = {"ctx": ctx, "flow": jax.tree_util.tree_map(jnp.asarray, flow), "scales": scales,
+    data = {"ctx": ctx, "flow": jax.tree_util.tree_map(np.asarray, flow), "scales": scales,
             "speed": pts["speed"], "mass_flow": pts["mass_flow"], "efficiency": pts["efficiency"]}
     return gb.solve(eff_residual, eff_to_physical, z0, data, pts["eff_weight"], max_steps=max_steps, **lsq)
 
@@ -187,7 +188,7 @@ class Canova(rfit.RationalFlowFamily, AbstractCompressorFamily):
         eff = zero_power()
         if m.efficiency is not None:
             refs = eff_refs(m, scales, lines)
-            ctx = dict(refs, c0={k: jnp.asarray(0.0) for k in POWER_KEYS})
+            ctx = dict(refs, c0={k: np.asarray(0.0) for k in POWER_KEYS})
             eff = eff_to_physical(initial_eff_internal(m, scales, refs), ctx)
         return {"flow": _np_tree(flow), "eff": _np_tree(eff)}
 

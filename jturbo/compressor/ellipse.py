@@ -366,7 +366,7 @@ def fit_lines(m: CompressorMap, scales: Scales) -> dict:
         weights.append(weights[-1])
     u0 = np.concatenate([u0, np.repeat(u0[-1:], b_size - n_real, axis=0)])
     data_b = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *datasets)
-    res = fit_batch(_line_residual, jnp.asarray(u0), data_b, weights=np.stack(weights), max_steps=100,
+    res = fit_batch(_line_residual, u0, data_b, weights=np.stack(weights), max_steps=100,
                     covariance=False)
     u = np.asarray(res.params)[:n_real]
     ok = np.all(np.isfinite(u), axis=1)
@@ -422,13 +422,13 @@ def regress_base_functions(per_line: dict, scales: Scales, n_coef: dict, choke: 
     scale = np.array([0.5 * (n_lo + n_hi), max(0.5 * (n_hi - n_lo), 0.05 * max(n_hi, 1e-6))])
     nu = (n - scale[0]) / scale[1]
     return {
-        "choke": jnp.array([c0, c1]),
-        "choke_curvature": jnp.asarray(float(c2)),
-        "zsl_flow": jnp.asarray(_polyfit(nu, np.log(frac) - np.log1p(-frac), *n_coef["zsl_flow"])),
-        "zsl_head": jnp.asarray(_polyfit(nu, np.log(psi), *n_coef["zsl_head"])),
-        "curvature": jnp.asarray(_polyfit(nu, np.log(cur), *n_coef["curvature"])),
-        "zero_flow_head": jnp.asarray(DEFAULT_ZERO_FLOW_HEAD),
-        "speed_scale": jnp.asarray(scale),
+        "choke": np.array([c0, c1]),
+        "choke_curvature": np.asarray(float(c2)),
+        "zsl_flow": np.asarray(_polyfit(nu, np.log(frac) - np.log1p(-frac), *n_coef["zsl_flow"])),
+        "zsl_head": np.asarray(_polyfit(nu, np.log(psi), *n_coef["zsl_head"])),
+        "curvature": np.asarray(_polyfit(nu, np.log(cur), *n_coef["curvature"])),
+        "zero_flow_head": np.asarray(DEFAULT_ZERO_FLOW_HEAD),
+        "speed_scale": np.asarray(scale),
     }
 
 
@@ -503,9 +503,9 @@ def prior_weights(flow0: dict, n_coef: dict, choke: str, zero_flow_free: bool,
 
 def _inside_domain(flow: dict) -> dict:
     """Fitted values nudged strictly inside their transforms' domains (a start for the next stage)."""
-    out = {k: jnp.asarray(v) for k, v in flow.items()}
-    out["choke"] = jnp.maximum(out["choke"], 1e-12)
-    out["zero_flow_head"] = jnp.clip(out["zero_flow_head"], 1e-9, 1.0 - 1e-9)
+    out = {k: np.asarray(v, float) for k, v in flow.items()}
+    out["choke"] = np.maximum(out["choke"], 1e-12)
+    out["zero_flow_head"] = np.clip(out["zero_flow_head"], 1e-9, 1.0 - 1e-9)
     return out
 
 
@@ -541,9 +541,9 @@ def _fit_staged(family: "Ellipse", m: CompressorMap, direction: str, *, max_step
     q = np.asarray(reduced_flow(scales, np.asarray(m.mass_flow, float)))
     pi = np.asarray(m.pressure_ratio, float)
     zero_flow_free = bool(np.any(zero_slope_points(m).mass_flow > surge_points(m).mass_flow))
-    data = {"scales": scales, "n": jnp.asarray(pad_points(n, size)), "q": jnp.asarray(pad_points(q, size)),
-            "pi": jnp.asarray(pad_points(pi, size)), "s_q": jnp.asarray(float(np.max(q))),
-            "s_p": jnp.asarray(max(float(np.max(pi)) - 1.0, 1e-3))}
+    data = {"scales": scales, "n": np.asarray(pad_points(n, size)), "q": np.asarray(pad_points(q, size)),
+            "pi": np.asarray(pad_points(pi, size)), "s_q": np.asarray(float(np.max(q))),
+            "s_p": np.asarray(max(float(np.max(pi)) - 1.0, 1e-3))}
     w_pt = point_mask(npt, size)
     if family.objective == "odr":
         residual, w_data = _odr_residual, np.concatenate([w_pt, w_pt, w_pt])
@@ -554,7 +554,7 @@ def _fit_staged(family: "Ellipse", m: CompressorMap, direction: str, *, max_step
 
     def solve(start, max_order):
         centre, w_prior = prior_weights(start, n_coef, family.choke, zero_flow_free, max_order)
-        data["prior"] = jnp.asarray(centre)
+        data["prior"] = centre
         return least_squares(residual, start, data, weights=np.concatenate([w_data, w_prior]),
                              transform=tr["flow"], free=free, max_steps=max_steps, **lsq_options)
 
@@ -573,15 +573,15 @@ def _fit_staged(family: "Ellipse", m: CompressorMap, direction: str, *, max_step
     held = [f"{k}[{i}]" for k, (t, u) in n_coef.items() for i in range(u, t)]
     if held:
         notes.append(f"{m.n_lines} speed lines: base-function coefficients held at 0: " + ", ".join(held))
-    flow = jax.tree_util.tree_map(jnp.asarray, res.params)
+    flow = jax.tree_util.tree_map(np.asarray, res.params)
     params = {"flow": flow, "eff": euler_work.init_params(m, scales)}
     results = {"flow": res}
     if m.efficiency is not None:
         pi_model = _pi_points(flow, scales, data["n"], data["q"])
-        h_model = np.asarray(head_from_pressure_ratio(scales, jnp.maximum(pi_model, 0.0)))[:npt]
+        h_model = np.asarray(head_from_pressure_ratio(scales, np.maximum(np.asarray(pi_model), 0.0)))[:npt]
         res_e = euler_work.fit_efficiency(m, scales, h_model, family.eta_floor, max_steps=max_steps,
                                           **lsq_options)
-        params["eff"] = jax.tree_util.tree_map(jnp.asarray, res_e.params)
+        params["eff"] = jax.tree_util.tree_map(np.asarray, res_e.params)
         results["efficiency"] = res_e
     fit = CompressorFit(family, params, scales, direction, results, nominal, notes, map_name=m.meta.name)
     if nominal:

@@ -170,15 +170,15 @@ def fit_efficiency(m, scales: Scales, h_model, floor: float = DEFAULT_FLOOR, *, 
     w = pad_points((eta > 0).astype(float), size) * point_mask(m.n_points, size)
     data: dict = {
         "scales": scales,
-        "n": jnp.asarray(pad_points(reduced_speed(scales, np.asarray(m.speed, float)), size)),
-        "q": jnp.asarray(pad_points(reduced_flow(scales, np.asarray(m.mass_flow, float)), size)),
-        "h": jnp.asarray(pad_points(h_model, size)),
-        "eta": jnp.asarray(pad_points(eta, size)),
-        "floor": jnp.asarray(float(floor)),
+        "n": np.asarray(pad_points(reduced_speed(scales, np.asarray(m.speed, float)), size)),
+        "q": np.asarray(pad_points(reduced_flow(scales, np.asarray(m.mass_flow, float)), size)),
+        "h": np.asarray(pad_points(h_model, size)),
+        "eta": np.asarray(pad_points(eta, size)),
+        "floor": np.asarray(float(floor)),
     }
     p0 = init_params(m, scales)
     centre, w_prior = prior_rows(p0, {k: np.full(np.shape(v), WEAK_PRIOR_WEIGHT) for k, v in p0.items()})
-    data["prior"] = jnp.asarray(centre)
+    data["prior"] = np.asarray(centre)
     res = least_squares(_efficiency_residual, p0, data, weights=np.concatenate([w, w_prior]),
                         transform=transforms(), max_steps=max_steps, **lsq_options)
     return with_data_dof(res, int(np.sum(eta > 0)))

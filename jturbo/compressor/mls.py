@@ -502,7 +502,7 @@ def build_params(family: MLS, m: CompressorMap, scales: Scales) -> dict:
     if not a_max > a_min:
         a_max = a_min + 1.0
     ref = np.array([n_top, q_max, a_min, a_max])
-    u, v = (np.asarray(a) for a in K.coordinates(jnp.asarray(ref), jnp.asarray(speed), jnp.asarray(flow)))
+    u, v = K.coordinates(ref, np.asarray(speed, float), np.asarray(flow, float))
     from jturbo.compressor.physics import line_end_coefficients
 
     end = np.array(line_end_coefficients(m), float)

@@ -58,9 +58,13 @@ GT35V (64 padded nodes, 16384 queries, 2-core CPU): 64 ms -> 15 ms per predictio
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from jturbo.arrays import array_namespace
 from jturbo.compressor.guards import smoothstep5, soft_cap, soft_floor
 
 WEIGHTS = ("wendland", "gauss")
@@ -89,7 +93,7 @@ def angle(ref, speed, flow):
     """alpha = arctan(V_rel / N_rel), spec (2.35) [rad] (see module docstring for the zero-speed form)."""
     u = speed / ref[0]
     vrel = flow / ref[1]
-    return jnp.arctan2(vrel, u + ARCTAN_EPS)
+    return array_namespace(ref, speed, flow).arctan2(vrel, u + ARCTAN_EPS)
 
 
 def coordinates(ref, speed, flow):
@@ -231,18 +235,56 @@ def moment_system(basis_kind: str, w, du, dv, y):
     return A, b, mom[(0, 0)]
 
 
-def _binomial_moments(raw, a, b, top):
-    """Central moments ``M_pq = sum_i w_i (a_i - a)^p (b_i - b)^q`` (p + q <= top) from the raw ones
-    ``raw[(j, l)] = sum_i w_i a_i^j b_i^l`` (binomial expansion; elementwise, no small batched products)."""
+@functools.lru_cache(maxsize=None)
+def _shift_tables(top: int):
+    """Constant tables of the binomial shift on the (top + 1) x (top + 1) moment grid: ``(C, E)`` with
+    ``C[p, j] = binom(p, j)`` (0 for j > p) and ``E[p, j] = p - j`` (0 for j > p)."""
     from math import comb
 
-    pa, pb = _powers(-a, top), _powers(-b, top)
-    out = {}
-    for p in range(top + 1):
-        for q in range(top + 1 - p):
-            out[(p, q)] = sum(comb(p, j) * comb(q, l) * pa[p - j] * pb[q - l] * raw[(j, l)]
-                              for j in range(p + 1) for l in range(q + 1))
-    return out
+    k = np.arange(top + 1)
+    C = np.array([[comb(int(p), int(j)) if j <= p else 0 for j in k] for p in k], float)
+    E = np.maximum(k[:, None] - k[None, :], 0)
+    return C, E
+
+
+def _shift_matrix(a, top: int):
+    """``S[p, j] = binom(p, j) (-a)^(p - j)`` (lower triangular): moments about 0 -> moments about a."""
+    C, E = _shift_tables(top)
+    return C * jnp.stack(_powers(-a, top))[E]
+
+
+def _shifted_moments(raw, a, b, top: int):
+    """Central moments ``M[p, q] = sum_i w_i (a_i - a)^p (b_i - b)^q`` from the raw grid
+    ``raw[j, l] = sum_i w_i a_i^j b_i^l`` (both (top + 1) x (top + 1); entries with p + q > top are not
+    used): the binomial expansion in each coordinate, ``M = S(a) raw S(b)^T``. Two small matrix products
+    instead of the expansion written out term by term (a few hundred operations to trace, lower and
+    compile per use)."""
+    return _shift_matrix(a, top) @ raw @ _shift_matrix(b, top).T
+
+
+@functools.lru_cache(maxsize=None)
+def _raw_keys(top: int):
+    """Monomials ``(j, l)``, j + l <= top, of the raw moments, and their places on the (top + 1)^2 grid
+    (index into the moment vector with a 0 appended: grid entries with j + l > top read that 0)."""
+    keys = [(j, l) for j in range(top + 1) for l in range(top + 1 - j)]
+    grid = np.full((top + 1, top + 1), len(keys))
+    for k, (j, l) in enumerate(keys):
+        grid[j, l] = k
+    return keys, grid
+
+
+def _on_grid(raw, grid):
+    return jnp.concatenate([raw, jnp.zeros(1, raw.dtype)])[grid]
+
+
+@functools.lru_cache(maxsize=None)
+def _moment_index(basis_kind: str, top: int):
+    """Flat indices into the (top + 1)^2 moment grid of ``A_jk = M_(e_j + e_k)`` and of ``b_j = My_(e_j)``."""
+    ex = EXPONENTS[basis_kind]
+    iA = np.array([[(ej[0] + ek[0]) * (top + 1) + ej[1] + ek[1] for ek in ex] for ej in ex])
+    top_b = top // 2
+    ib = np.array([e[0] * (top_b + 1) + e[1] for e in ex])
+    return iA, ib
 
 
 def local_value(weight_kind: str, basis_kind: str, nodes_u, nodes_v, y, mask, u, v, radii):
@@ -254,7 +296,7 @@ def local_value(weight_kind: str, basis_kind: str, nodes_u, nodes_v, y, mask, u,
     Evaluation: the entries of A and B y are moments of the weights in the query-centred scaled offsets;
     they are computed as *raw* moments ``sum_i w_i a_i^j b_i^l`` of the node coordinates (one weighted sum
     per monomial: a matrix product when vmapped over queries, the node monomials do not depend on the
-    query) and shifted to the query by the binomial expansion (:func:`_binomial_moments`). The coordinates
+    query) and shifted to the query by the binomial expansion (:func:`_shifted_moments`). The coordinates
     are centred at the node centroid and scaled by the radii, so inside the support the raw monomials stay
     of order (data extent / radius)^4 and the shift loses no more than that factor of float64 rounding
     (relative 1e-12 for extents of 30 radii; :func:`moment_system` is the direct form, equal to rounding).
@@ -269,13 +311,14 @@ def local_value(weight_kind: str, basis_kind: str, nodes_u, nodes_v, y, mask, u,
     du, dv = ai - a, bi - b
     w = weight(weight_kind, du * du + dv * dv) * mask
     pa, pb = _powers(ai, top), _powers(bi, top)
-    keys = [(j, l) for j in range(top + 1) for l in range(top + 1 - j)]
+    keys, grid = _raw_keys(top)
+    keys_y, grid_y = _raw_keys(top_b)
     G = jnp.stack([pa[j] * pb[l] for j, l in keys], axis=-1)            # (N, K): query independent
-    keys_y = [(j, l) for j in range(top_b + 1) for l in range(top_b + 1 - j)]
     Gy = jnp.stack([y * pa[j] * pb[l] for j, l in keys_y], axis=-1)      # (N, K_y)
-    mom = _binomial_moments(dict(zip(keys, w @ G)), a, b, top)
-    mom_y = _binomial_moments(dict(zip(keys_y, w @ Gy)), a, b, top_b)
-    return _regularised_value(_moment_matrix(ex, mom), jnp.stack([mom_y[e] for e in ex]), mom[(0, 0)])
+    mom = _shifted_moments(_on_grid(w @ G, grid), a, b, top)
+    mom_y = _shifted_moments(_on_grid(w @ Gy, grid_y), a, b, top_b)
+    iA, ib = _moment_index(basis_kind, top)
+    return _regularised_value(mom.reshape(-1)[iA], mom_y.reshape(-1)[ib], mom[0, 0])
 
 
 def local_value_direct(weight_kind: str, basis_kind: str, nodes_u, nodes_v, y, mask, u, v, radii):

@@ -12,7 +12,6 @@ point and k3 > 0 on the whole extrapolation range). The initial guess is the lin
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jturbo.compressor import _greybox as gb
@@ -60,8 +59,8 @@ def initial_flow(m: CompressorMap, scales) -> dict:
 
 def internal_from_physical(flow: dict, anchors: dict) -> dict:
     s, gg = rf.internal_from_k3(flow["k3"], anchors)
-    return {"k1": jnp.asarray(flow["k1"], float), "k2": jnp.asarray(flow["k2"], float),
-            "k3": jnp.asarray([s, gg])}
+    return {"k1": np.asarray(flow["k1"], float), "k2": np.asarray(flow["k2"], float),
+            "k3": np.asarray([s, gg], float)}
 
 
 def fit_flow(m: CompressorMap, scales, direction: str, *, fit_margin: float, mach_extrap: float,

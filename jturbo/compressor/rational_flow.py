@@ -46,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import logsumexp
 
+from jturbo.arrays import array_namespace
 from jturbo.compressor import scales as sc
 from jturbo.compressor.guards import soft_cap, soft_floor
 
@@ -198,11 +199,11 @@ def pole_anchors(line_mach: np.ndarray, line_phi_max: np.ndarray, mach_extrap: f
     yp = np.full(pad, _ANCHOR_OFF)
     xp[:n], yp[:n] = x, y
     scale = float(np.mean(y_lines))
-    return {"x": jnp.asarray(xp), "y": jnp.asarray(yp), "tau": 1e-3 * scale, "gap_scale": 0.1 * scale}
+    return {"x": xp, "y": yp, "tau": 1e-3 * scale, "gap_scale": 0.1 * scale}
 
 
 def _softplus(u):
-    return jnp.logaddexp(u, 0.0)
+    return array_namespace(u).logaddexp(u, 0.0)
 
 
 def _softplus_inv(t):
@@ -215,12 +216,16 @@ def k3_floor(slope, anchors):
     The smallest admissible k31 for a slope k32 (padding anchors at y = -1e3 contribute nothing).
     """
     tau = anchors["tau"]
-    return tau * logsumexp((anchors["y"] - slope * anchors["x"]) / tau)
+    z = (anchors["y"] - slope * anchors["x"]) / tau
+    if array_namespace(slope, anchors) is np:  # host set-up: the same number without eager JAX operations
+        top = float(np.max(z))
+        return tau * (top + np.log(np.sum(np.exp(z - top))))
+    return tau * logsumexp(z)
 
 
 def k3_from_internal(s, g, anchors):
     """(k31, k32) from the unconstrained (s, g) of the fit (see module docstring)."""
-    return jnp.stack([k3_floor(s, anchors) + anchors["gap_scale"] * _softplus(g), s])
+    return array_namespace(s, g, anchors).stack([k3_floor(s, anchors) + anchors["gap_scale"] * _softplus(g), s])
 
 
 def internal_from_k3(k3, anchors, min_gap_frac: float = 0.05):

@@ -16,15 +16,16 @@ limits of spec 02 §2.8 explicit: ``n -> 0`` is standstill, ``h = 0`` is ``Pi = 
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+import numpy as np
 
+from jturbo.arrays import array_namespace
 from jturbo.compressor.scales import Scales, mach
 
 
 def reference_flow(scales: Scales):
     """W_ref = p_ref / (R T_ref) * pi r_c^2 * sqrt(k R T_ref) [map flow unit]."""
     rho = scales.p_ref_Pa / (scales.R * scales.T_ref_K)
-    return rho * jnp.pi * scales.radius_m**2 * jnp.sqrt(scales.k * scales.R * scales.T_ref_K)
+    return rho * np.pi * scales.radius_m**2 * array_namespace(scales).sqrt(scales.k * scales.R * scales.T_ref_K)
 
 
 def reduced_speed(scales: Scales, speed):

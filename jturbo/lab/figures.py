@@ -29,6 +29,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
 from jturbo import plot as jplot
 from jturbo.lab.curves import EXTRAPOLATION_FRACTIONS, FLOW_CAP
@@ -288,6 +289,8 @@ def residuals_figure(c) -> Figure:
     axes = fig.subplots(len(fams), 3, squeeze=False, sharex=True)
     colors = _line_colors(m.n_lines)
     labels = jplot._unique_speed_labels(list(m.line_speeds), m.meta.speed_unit)
+    # the residual table split once (filtering it per panel and per line was a third of the build time)
+    panels = {key: g for key, g in res.groupby(["family", "protocol", "output"], sort=False)}
     for i, fam in enumerate(fams):
         run = c.runs[fam]
         fam_primary = primary
@@ -296,29 +299,28 @@ def residuals_figure(c) -> Figure:
         for j, (proto, out, title) in enumerate(cols):
             ax = axes[i][j]
             o = out or fam_primary
-            r = res[(res.family == fam) & (res.protocol == proto) & (res.output == o)]
+            r = panels.get((fam, proto, o), res.iloc[:0])
             ax.axhline(0.0, color="0.4", linewidth=0.8)
             if len(r) == 0:
                 st = c.metrics[(c.metrics.family == fam) & (c.metrics.protocol == proto) & (c.metrics.output == o)]
                 why = st.message.iloc[0] if len(st) else "not run"
                 ax.text(0.5, 0.5, "\n".join(jplot.textwrap.wrap(why or "no data", 45)), transform=ax.transAxes,
                         ha="center", va="center", fontsize=7, color="0.35")
+            line, flow, err = r.line.to_numpy(), r.flow.to_numpy(), r.error.to_numpy()
             for ln in range(m.n_lines):
-                rl = r[r.line == ln].sort_values("flow")
-                if len(rl):
-                    e = rl.error.to_numpy()
-                    fin = np.isfinite(e)
-                    ax.plot(rl.flow.to_numpy()[fin], e[fin], marker="o", markersize=2.8, linewidth=0.9,
-                            color=colors[ln])
+                sel = np.flatnonzero((line == ln) & np.isfinite(err))
+                if sel.size:
+                    sel = sel[np.argsort(flow[sel], kind="stable")]
+                    ax.plot(flow[sel], err[sel], marker="o", markersize=2.8, linewidth=0.9, color=colors[ln])
             if len(r):
-                e = r.error.to_numpy()
-                e = e[np.isfinite(e)]
+                e = err[np.isfinite(err)]
                 if e.size:
                     lim = max(np.percentile(np.abs(e), 98) * 1.15, 0.1 if o != "efficiency" else 0.5)
                     ax.set_ylim(-lim, lim)
             unit = "[points]" if o == "efficiency" else "[%]"
             what = {"pressure_ratio": "PR error", "mass_flow": "flow error", "efficiency": "eff. error"}[o]
             ax.set_ylabel(f"{fam}\n{what} {unit}", fontsize=7.5)
+            ax.yaxis.set_major_locator(MaxNLocator(nbins=5))  # fewer tick objects: they dominate the drawing
             ax.tick_params(labelsize=7)
             ax.grid(True, color="0.88", linewidth=0.5)
             if i == 0:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax.numpy as jnp
+from jturbo.arrays import asarray
 
 #: universal gas constant [J/(mol K)] (CODATA 2018, exact)
 R_UNIVERSAL = 8.314462618
@@ -43,12 +43,12 @@ class Gas(NamedTuple):
     @property
     def cv(self):
         """Specific heat at constant volume cv = cp - R [J/(kg K)]."""
-        return jnp.asarray(self.cp) - jnp.asarray(self.R)
+        return asarray(self.cp) - asarray(self.R)
 
     @property
     def k(self):
         """Ratio of specific heats k = cp / cv = cp / (cp - R) [-]."""
-        return jnp.asarray(self.cp) / self.cv
+        return asarray(self.cp) / self.cv
 
     @classmethod
     def from_k(cls, R, k) -> "Gas":

@@ -11,20 +11,21 @@ N = 0 gives inf/NaN; U/C divides by the spouting velocity, which is 0 at Pi_t = 
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+import numpy as np
 
+from jturbo.arrays import array_namespace, asarray
 from jturbo.thermo.efficiency import isentropic_temperature_ratio
 from jturbo.thermo.gas import AIR, EXHAUST, Gas
 
 
 def blade_tip_speed(N, r):
     """Blade tip speed ``U = pi * N * r / 30`` [m/s]; N [rpm], r tip radius [m] (spec 01 §1.4)."""
-    return jnp.pi * jnp.asarray(N) * r / 30.0
+    return np.pi * asarray(N) * r / 30.0
 
 
 def speed_from_tip_speed(U, r):
     """Speed [rpm] from tip speed [m/s]: ``N = 30 U / (pi r)``."""
-    return 30.0 * jnp.asarray(U) / (jnp.pi * r)
+    return 30.0 * asarray(U) / (np.pi * r)
 
 
 def inlet_mach_number(N, r, T_ref, gas: Gas = AIR):
@@ -32,12 +33,12 @@ def inlet_mach_number(N, r, T_ref, gas: Gas = AIR):
 
     N is the corrected speed [rpm] when T_ref is the map reference temperature [K].
     """
-    return blade_tip_speed(N, r) / jnp.sqrt(gas.k * gas.R * T_ref)
+    return blade_tip_speed(N, r) / array_namespace(T_ref, gas.k).sqrt(gas.k * gas.R * T_ref)
 
 
 def speed_from_mach_number(Ma, r, T_ref, gas: Gas = AIR):
     """Corrected speed [rpm] from inlet Mach number: inverse of spec (2.37)."""
-    return speed_from_tip_speed(jnp.asarray(Ma) * jnp.sqrt(gas.k * gas.R * T_ref), r)
+    return speed_from_tip_speed(asarray(Ma) * array_namespace(T_ref, gas.k).sqrt(gas.k * gas.R * T_ref), r)
 
 
 def flow_coefficient(m_corr, N, r, T_ref, p_ref, gas: Gas = AIR):
@@ -45,12 +46,12 @@ def flow_coefficient(m_corr, N, r, T_ref, p_ref, gas: Gas = AIR):
 
     Equivalent to Moraal (M25) ``Phi = m / (rho01 (pi/4) D**2 U_c)`` with rho01 = p_ref / (R T_ref).
     """
-    return jnp.asarray(m_corr) * gas.R * T_ref / ((jnp.pi**2 / 30.0) * r**3 * p_ref * jnp.asarray(N))
+    return asarray(m_corr) * gas.R * T_ref / ((np.pi**2 / 30.0) * r**3 * p_ref * asarray(N))
 
 
 def mass_flow_from_flow_coefficient(Phi, N, r, T_ref, p_ref, gas: Gas = AIR):
     """Corrected mass flow [kg/s] from the flow coefficient: inverse of spec (2.38)."""
-    return jnp.asarray(Phi) * (jnp.pi**2 / 30.0) * r**3 * p_ref * jnp.asarray(N) / (gas.R * T_ref)
+    return asarray(Phi) * (np.pi**2 / 30.0) * r**3 * p_ref * asarray(N) / (gas.R * T_ref)
 
 
 def head_coefficient(Pi_c, N, r, T_ref, gas: Gas = AIR):
@@ -66,10 +67,11 @@ def pressure_ratio_from_head_coefficient(Psi, N, r, T_ref, gas: Gas = AIR):
     (base <= 0, i.e. Pi_c <= 0) is clipped to Pi_c = 0 (zero gradient there) instead of NaN.
     """
     U = blade_tip_speed(N, r)
-    base = 1.0 + jnp.asarray(Psi) * U**2 / (2.0 * gas.cp * T_ref)
+    base = 1.0 + asarray(Psi) * U**2 / (2.0 * gas.cp * T_ref)
     k = gas.k
     pos = base > 0.0
-    return jnp.where(pos, jnp.where(pos, base, 1.0) ** (k / (k - 1.0)), 0.0)
+    xp = array_namespace(base, k)
+    return xp.where(pos, xp.where(pos, base, 1.0) ** (k / (k - 1.0)), 0.0)
 
 
 def spouting_velocity(Pi_t, T0, gas: Gas = EXHAUST):
@@ -77,10 +79,11 @@ def spouting_velocity(Pi_t, T0, gas: Gas = EXHAUST):
 
     Returns 0 for Pi_t <= 1 (no expansion), with a finite (zero) gradient there.
     """
-    x = 1.0 - isentropic_temperature_ratio(1.0 / jnp.asarray(Pi_t), gas.k)
+    x = 1.0 - isentropic_temperature_ratio(1.0 / asarray(Pi_t), gas.k)
     inner = 2.0 * gas.cp * T0 * x
     pos = inner > 0.0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, inner, 1.0)), 0.0)
+    xp = array_namespace(inner)
+    return xp.where(pos, xp.sqrt(xp.where(pos, inner, 1.0)), 0.0)
 
 
 def blade_speed_ratio(N_corr, r, Pi_t, T_ref, gas: Gas = EXHAUST):
@@ -99,7 +102,8 @@ def expansion_ratio_from_blade_speed_ratio(uc, N_corr, r, T_ref, gas: Gas = EXHA
     spouting velocity exceeds its maximum sqrt(2 cp T_ref) (infinite expansion), returns +inf.
     """
     U = blade_tip_speed(N_corr, r)
-    base = 1.0 - (U / jnp.asarray(uc)) ** 2 / (2.0 * gas.cp * T_ref)
+    base = 1.0 - (U / asarray(uc)) ** 2 / (2.0 * gas.cp * T_ref)
     k = gas.k
     pos = base > 0.0
-    return jnp.where(pos, jnp.where(pos, base, 1.0) ** (-k / (k - 1.0)), jnp.inf)
+    xp = array_namespace(base, k)
+    return xp.where(pos, xp.where(pos, base, 1.0) ** (-k / (k - 1.0)), np.inf)
