@@ -125,8 +125,12 @@ def _has_efficiency(fit) -> bool:
 
 
 def _compressor_curves(fit, m: CompressorMap, norm: Normalisation):
-    """(signed distance per point, as fraction of the normalised extent)."""
+    """(signed distance per point as fraction of the normalised extent, the fit's own prediction at every
+    point in its direction: ``("pressure_ratio" | "mass_flow", values)``).
+
+    The curves (one per distinct speed) and the own predictions are evaluated in ONE prediction call."""
     speed, q, pr = (np.asarray(a, float) for a in (m.speed, m.mass_flow, m.pressure_ratio))
+    n = speed.size
     t = np.linspace(0.0, 1.0, N_CURVE)
     # one curve per distinct speed (points of a line usually share it): the same curves, fewer evaluations
     speeds, line_of = np.unique(speed, return_inverse=True)
@@ -139,20 +143,22 @@ def _compressor_curves(fit, m: CompressorMap, norm: Normalisation):
         hi = np.where(hi > lo, hi, cap)
         cq = lo[:, None] + (hi - lo)[:, None] * t[None, :]
         cs = np.broadcast_to(speeds[:, None], cq.shape)
-        cr = np.asarray(predict(fit, "predict_pressure_ratio", cs.ravel(), cq.ravel()), float).reshape(k, N_CURVE)
-        own = np.asarray(predict(fit, "predict_pressure_ratio", speed, q), float)
-        sign = np.sign(own - pr)
+        both = np.asarray(predict(fit, "predict_pressure_ratio", np.concatenate([speed, cs.ravel()]),
+                                  np.concatenate([q, cq.ravel()])), float)
+        own, cr = both[:n], both[n:].reshape(k, N_CURVE)
+        sign, output = np.sign(own - pr), "pressure_ratio"
     else:
         r_lo, r_hi = RATIO_RANGE[0], RATIO_RANGE[1] * float(np.max(pr))
         cr = np.broadcast_to(r_lo + (r_hi - r_lo) * t[None, :], (k, N_CURVE))
         cs = np.broadcast_to(speeds[:, None], cr.shape)
-        cq = np.asarray(predict(fit, "predict_mass_flow", cs.ravel(), cr.ravel()), float).reshape(k, N_CURVE)
-        own = np.asarray(predict(fit, "predict_mass_flow", speed, pr), float)
-        sign = np.sign(own - q)
+        both = np.asarray(predict(fit, "predict_mass_flow", np.concatenate([speed, cs.ravel()]),
+                                  np.concatenate([pr, cr.ravel()])), float)
+        own, cq = both[:n], both[n:].reshape(k, N_CURVE)
+        sign, output = np.sign(own - q), "mass_flow"
     cq, cr = cq[line_of], cr[line_of]
     d = polyline_distance(q / norm.flow_span, pr / norm.ratio_span, cq / norm.flow_span, cr / norm.ratio_span)
     d = np.where(np.isfinite(own), d, np.nan)
-    return sign * d
+    return sign * d, (output, own)
 
 
 def compressor_errors(fit, m: CompressorMap, norm: Normalisation | None = None) -> dict:
@@ -166,13 +172,14 @@ def compressor_errors(fit, m: CompressorMap, norm: Normalisation | None = None) 
     out = {}
     dirs = _directions(fit)
     with np.errstate(invalid="ignore", over="ignore"):
+        distance, (own_output, own) = _compressor_curves(fit, m, norm)
         if "II" in dirs:
-            p = np.asarray(predict(fit, "predict_pressure_ratio", speed, q), float)
-            out["pressure_ratio"] = (_errors(errors_pct, p, pr, "relative"), every)
+            p = own if own_output == "pressure_ratio" else predict(fit, "predict_pressure_ratio", speed, q)
+            out["pressure_ratio"] = (_errors(errors_pct, np.asarray(p, float), pr, "relative"), every)
         if "I" in dirs:
-            p = np.asarray(predict(fit, "predict_mass_flow", speed, pr), float)
-            out["mass_flow"] = (_errors(errors_pct, p, q, "relative"), every)
-        out["orthogonal_distance"] = (100.0 * _compressor_curves(fit, m, norm), every)
+            p = own if own_output == "mass_flow" else predict(fit, "predict_mass_flow", speed, pr)
+            out["mass_flow"] = (_errors(errors_pct, np.asarray(p, float), q, "relative"), every)
+        out["orthogonal_distance"] = (100.0 * distance, every)
         if _has_efficiency(fit) and m.efficiency is not None:
             eff = np.asarray(m.efficiency, float)
             ok = eff > 0
