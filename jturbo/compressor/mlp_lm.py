@@ -13,7 +13,11 @@ scaling, acceptance and termination unchanged); this module supplies
 
   and the residual of output k is an elementwise map ``r_k = g_k(y_k)`` (relative pressure-ratio or flow
   error, weighted efficiency error), so ``dr_k/dtheta = g_k'(y_k) dy_k/dtheta`` (``g_k'`` by forward-mode
-  differentiation of the scalar map). About 8x cheaper than ``jacfwd`` of the whole residual.
+  differentiation of the scalar map). About 8x cheaper than ``jacfwd`` of the whole residual. The solver
+  never forms J: :func:`normal_equations` builds ``J^T J``, ``J^T r`` and ``|r|^2`` block by block from
+  the per-point factors (first layer ``u~ (x) a_k``, second layer ``g_k [h, 1]``), a third of the products
+  of ``[J r]^T [J r]`` (GT35V multistart, 384 lanes: 7.0 -> 5.0 ms per batched linearisation, the lab's
+  nine MLP fits 3.8 -> 3.2 s); :func:`rows_and_jacobian` is the explicit Jacobian (tests, diagnostics).
 * :func:`halving_kernel`: ONE compiled program that runs every lane (start) for ``stages[0].steps``
   LM steps, keeps the ``stages[1].keep`` lanes with the smallest tolerance score
   ``max_k(RMS_k / tolerance_k)`` and continues them (their LM state, damping included, carries on)
@@ -103,19 +107,65 @@ def rows_only(theta, U, out_fn, aux, n_in, hidden, n_out, activation):
     return out_fn(Y, aux).T.reshape(-1)
 
 
+@lru_cache(maxsize=None)
+def _block_order(n_in: int, hidden: int, n_out: int) -> np.ndarray:
+    """Flat-layout index of every coefficient in the block order of :func:`normal_equations`:
+    first layer ``(i, j)`` for i = 0..n_in (i = n_in: the bias b1), then per output k its second layer
+    ``W2[0..hidden-1, k], b2[k]``."""
+    nw1, nw2 = n_in * hidden, hidden * n_out
+    first = [i * hidden + j if i < n_in else nw1 + nw2 + j for i in range(n_in + 1) for j in range(hidden)]
+    second = [nw1 + m * n_out + k if m < hidden else nw1 + nw2 + hidden + k
+              for k in range(n_out) for m in range(hidden + 1)]
+    return np.asarray(first + second)
+
+
+def normal_equations(theta, U, out_fn, aux, n_in, hidden, n_out, activation):
+    """(|r|^2, J^T J, J^T r) of the network residual without forming J (module docstring Jacobian).
+
+    With ``u~ = [u, 1]``, ``g_k = dr_k/dy_k`` and ``a_k = g_k W2[:, k] D`` per point, the row of output k is
+    ``[u~ (x) a_k | g_k [h, 1] at output k's second-layer block]``; so ``J^T J`` is, per block,
+    ``sum_p (u~ u~^T) (x) (sum_k a_k a_k^T)`` (first layer), ``sum_p (u~ (x) a_k) g_k [h, 1]^T`` (first x
+    second layer of output k) and ``sum_p g_k^2 [h, 1] [h, 1]^T`` (second layer of output k; zero between
+    outputs): about a third of the products of ``[J r]^T [J r]`` and no (points x outputs x coefficients)
+    array (the batched multistart's normal equations were two thirds of its step time). Returned in the flat
+    coefficient layout (module docstring); equal to ``[J r]^T [J r]`` of :func:`rows_and_jacobian` to rounding.
+    """
+    net = split(theta, n_in, hidden, n_out)
+    H, D = activation_and_slope(U @ net["W1"] + net["b1"], activation)
+    Y = H @ net["W2"] + net["b2"]
+    R, G = jax.jvp(lambda y: out_fn(y, aux), (Y,), (jnp.ones_like(Y),))          # (P, ny) residuals, slopes
+    P = U.shape[0]
+    ones = jnp.ones((P, 1), U.dtype)
+    Ut = jnp.concatenate([U, ones], axis=1)                                        # (P, nu + 1)
+    A = G[:, :, None] * net["W2"].T[None, :, :] * D[:, None, :]                    # (P, ny, nn): a_k
+    S = G[:, :, None] * jnp.concatenate([H, ones], axis=1)[:, None, :]              # (P, ny, nn + 1)
+    nf = (n_in + 1) * hidden
+    AA = jnp.einsum("pkj,pkl->pjl", A, A)
+    B_ff = jnp.einsum("pa,pb,pjl->ajbl", Ut, Ut, AA).reshape(nf, nf)
+    B_fs = jnp.einsum("pa,pkj,pkm->kajm", Ut, A, S).reshape(n_out, nf, hidden + 1)
+    B_ss = jnp.einsum("pkm,pkn->kmn", S, S)
+    g_f = jnp.einsum("pa,pkj,pk->aj", Ut, A, R).reshape(nf)
+    g_s = jnp.einsum("pkm,pk->km", S, R).reshape(-1)
+    upper = jnp.concatenate([B_ff] + [B_fs[k] for k in range(n_out)], axis=1)
+    lower = jnp.concatenate([jnp.transpose(B_fs, (0, 2, 1)).reshape(-1, nf),
+                             jax.scipy.linalg.block_diag(*[B_ss[k] for k in range(n_out)])], axis=1)
+    B = jnp.concatenate([upper, lower], axis=0)
+    g = jnp.concatenate([g_f, g_s])
+    rr = jnp.sum(R * R)
+    inv = np.argsort(_block_order(n_in, hidden, n_out))                          # flat index -> block index
+    return rr, B[inv][:, inv], g[inv]
+
+
 class NetworkOps(DenseOps):
-    """:class:`DenseOps` with the analytic network Jacobian; ``args = (U, aux)`` of one lane."""
+    """:class:`DenseOps` with the analytic network normal equations; ``args = (U, aux)`` of one lane."""
 
     def __init__(self, out_fn, shape: tuple, activation: str):
         super().__init__(lambda x, a: rows_only(x, a[0], out_fn, a[1], *shape, activation), "cholesky")
         self.out_fn, self.shape, self.activation = out_fn, shape, activation
 
     def linearize(self, x, args):
-        r, J = rows_and_jacobian(x, args[0], self.out_fn, args[1], *self.shape, self.activation)
-        Jr = jnp.concatenate([J, r[:, None]], axis=1)
-        M = Jr.T @ Jr
-        n = J.shape[1]
-        return 0.5 * M[n, n], DenseNormal(M[:n, :n], M[:n, n])
+        rr, JtJ, Jtr = normal_equations(x, args[0], self.out_fn, args[1], *self.shape, self.activation)
+        return 0.5 * rr, DenseNormal(JtJ, Jtr)
 
 
 def _run_stage(ops, states, args, options, lane_axes):

@@ -53,6 +53,12 @@ def test_analytic_jacobian_equals_autodiff(gt35v, direction, activation, hidden)
     data = {k: jnp.asarray(v) for k, v in mlp._padded(gt35v, 0.3).items()}
     own = mlp._RESIDUALS[(direction, False, activation)](flow, data)
     np.testing.assert_allclose(r, own, rtol=1e-12, atol=1e-14)
+    # the solver's structured normal equations are [J r]^T [J r] of that Jacobian (no J formed)
+    rr, JtJ, Jtr = jax.jit(lambda t: mlp_lm.normal_equations(t, U, out_fn, aux, *shape, activation))(x)
+    scale = float(np.max(np.abs(J.T @ J)))
+    np.testing.assert_allclose(JtJ, J.T @ J, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(Jtr, J.T @ r, rtol=0, atol=1e-13 * float(np.max(np.abs(J.T @ r))))
+    assert float(rr) == pytest.approx(float(r @ r), rel=1e-13)
 
 
 @pytest.fixture(scope="module")
