@@ -223,7 +223,11 @@ def _subtitle(c, family: str, compact: bool = False) -> str:
 
 def family_map_figure(c, family: str) -> Figure:
     """One family on the compressor map, with extrapolation (see the module docstring)."""
-    fig = _fig(9.5, 6.8)
+    width, height = 9.5, 6.8
+    # fixed margins in inches (a quarter of the drawing time went to the constrained layout's extra pass):
+    # tick labels + axis label on the left and bottom, the two-line title on top
+    fig = Figure(figsize=(width, height))
+    fig.subplots_adjust(left=0.72 / width, right=1.0 - 0.18 / width, bottom=0.55 / height, top=1.0 - 0.5 / height)
     ax = fig.add_subplot()
     handles = draw_family_map(ax, c, family)
     run = c.runs.get(family)
