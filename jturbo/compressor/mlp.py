@@ -126,7 +126,7 @@ FINAL_STEPS = 3000
 MLP_GRID_SPEEDS = 80
 MLP_GRID_FLOWS = 24
 #: point-count buckets of the padded data (masked by zero weights)
-MLP_BUCKETS = (48, 64, 96, 128, 256, 512, 1024, 4096, 16384, 65536)
+MLP_BUCKETS = (64, 128, 256, 512, 1024, 4096, 16384, 65536)
 #: success criterion of one start (module docstring)
 SUCCESS_PR_RMS = 0.005
 SUCCESS_EFF_RMS = 0.015
