@@ -169,12 +169,16 @@ class NetworkOps(DenseOps):
         return 0.5 * rr, DenseNormal(JtJ, Jtr)
 
 
-def _run_stage(ops, states, args, options, lane_axes):
-    """Vmapped LM steps until every lane has terminated (the stage's ``max_steps`` included)."""
-    step = jax.vmap(lambda s, a: lm_step(ops, s, a, options), in_axes=(0, lane_axes))
+def _run_stage(lane_step, states, args, budget, lane_axes):
+    """Vmapped LM steps until every lane has terminated (the stage's step ``budget`` included).
+
+    ``lane_step(state, args, budget)`` is ONE jitted function shared by all stages: its per-lane trace is
+    reused, each stage only batches it to its lane count (tracing the step under every stage's vmap was
+    most of the halving program's trace time)."""
+    step = jax.vmap(lane_step, in_axes=(0, lane_axes, None))
 
     def body(s):
-        new = step(s, args)
+        new = step(s, args, budget)
         keep = s.termination_code == T.RUNNING
         return jax.tree_util.tree_map(lambda a, b: jnp.where(keep.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
                                       new, s)
@@ -200,6 +204,8 @@ def halving_kernel(out_fn, score_fn, shape: tuple, activation: str, stages: tupl
         def opts(max_steps):
             return LMOptions(max_steps=max_steps, rtol=rtol, atol=atol, gtol=gtol, linear_solver="cholesky")
 
+        lane_step = jax.jit(lambda s, a, budget: lm_step(ops, s, a, opts(budget)))
+
         def rows(x, a):
             return rows_only(x, U, out_fn, a, *shape, activation)
 
@@ -222,7 +228,7 @@ def halving_kernel(out_fn, score_fn, shape: tuple, activation: str, stages: tupl
                 code = jnp.where(states.termination_code == T.MAX_STEPS, T.RUNNING, states.termination_code)
                 states = states._replace(termination_code=code)
             budget += int(st.steps)
-            states = _run_stage(ops, states, (U, lane_aux), opts(budget), lane_axes)
+            states = _run_stage(lane_step, states, (U, lane_aux), jnp.asarray(budget, jnp.int32), lane_axes)
             r = jax.vmap(rows, in_axes=(0, lane_axes[1]))(states.x, lane_aux)
             sc = jax.vmap(score_fn, in_axes=(0, lane_axes[1]))(r, lane_aux)
             cost = 0.5 * jnp.sum(r * r, axis=1)
