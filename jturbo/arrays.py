@@ -26,5 +26,8 @@ def array_namespace(*args):
 
 
 def asarray(x):
-    """``x`` itself when it is a JAX array or tracer, else ``numpy.asarray(x)``."""
-    return x if is_jax(x) else np.asarray(x)
+    """``x`` itself when it is a JAX array or tracer; ``jax.numpy.asarray(x)`` for a nested sequence that
+    holds one; else ``numpy.asarray(x)``."""
+    if is_jax(x):
+        return x
+    return jnp.asarray(x) if array_namespace(x) is jnp else np.asarray(x)

@@ -47,6 +47,9 @@ def test_namespace_follows_the_inputs():
     assert asarray(a) is a and asarray([1.0, 2.0]).__class__ is np.ndarray
     j = jnp.ones(2)
     assert asarray(j) is j and is_jax(j) and not is_jax(a)
+    assert is_jax(asarray([1.0, jnp.ones(())]))  # a sequence holding a JAX value stays in JAX
+    assert float(jax.jit(lambda t: thermo.blade_tip_speed([t, 2.0 * t], 0.1)[1])(3.0)) == pytest.approx(
+        np.pi * 6.0 * 0.1 / 30.0)
 
 
 def test_host_groups_are_numpy_and_equal_the_traced_values():
