@@ -61,8 +61,10 @@ with the smallest tolerance score continues ``max_steps / 4`` more (60), the bes
 ``5 max_steps / 8`` more (150), and the best of those alone up to ``FINAL_STEPS`` (3000) more, to
 convergence. Each continuing start keeps its LM state. Measured on GT35V (2-core CPU shared with other
 jobs, the previous procedure in the same conditions in brackets): warm 0.45 s at 384 starts (1.9 s at 64,
-4.8 s at 256), 0.11 s at 64; cold 5.5 s (9.2 s); one compiled program per (starts, point bucket, network),
-so the lab's 11 fits of a map share it (``jturbo compare`` of mlp alone: 5.6 s warm, before 21.7 s). With
+4.8 s at 256), 0.11 s at 64; cold 5.5 s (9.2 s); since the block-built normal equations and the shared
+per-lane step of :mod:`jturbo.compressor.mlp_lm` ~0.40 s warm at 384 starts, and the nine fits of a lab
+comparison 5.3 s in a fresh process (tracing and cache loading included, 6.9 s before). One compiled
+program per (starts, point bucket, network), so the lab's fits of a map share it. With
 64 starts GT35V gives 0.451 % / 1.62 points: ~30 starts per weight are needed. Only 1 of the 384 starts
 reaches the winning basin (success 0.3 %, 4 % of the fully-run starts). Model I uses the same program with
 the score flow RMS / ``SUCCESS_FLOW_RMS`` (GT35V: 2.65 % flow RMS, 0.17 s warm, before 1.7 s).
