@@ -54,7 +54,10 @@ scale per axis"):
 1. the trend coefficients: least squares of the relative pressure-ratio error (efficiency: of the
    efficiency error) on all points (:func:`jturbo.fitting.least_squares`; the Canova trend by the
    Canova family's own constrained joint fit, the similarity trend of the default blend by its own
-   least squares on all points, started from the linear solution for h / n²);
+   least squares on all points, started from the linear solution for h / n²; its degree in speed is at
+   most the number of lines - 1, :func:`jturbo.compressor.mls_trend.similarity_free`: two lines fix no
+   quadratic speed law, and a free one extrapolated to pressure ratios of ~80 one spacing above such a
+   map);
 2. the anisotropic support radii (r_u, r_v) in (N_rel, V_rel,trans), log-parametrised, by minimising
    the differentiable leave-one-speed-line-out error: the prediction at each point uses only the
    nodes of the *other* speed lines (so it is exactly the LOSO error of the MLS stage with the trend
@@ -544,7 +547,7 @@ def initial_trend(kind: str, m: CompressorMap, scales: Scales, end=None):
     """Start coefficients of the pressure-ratio trend (``"canova"``: the Canova fit itself)."""
     if kind == "similarity":
         return T.initial_similarity(m.speed, m.mass_flow, m.pressure_ratio, end, float(np.max(m.line_speeds)),
-                                    float(scales.k))
+                                    float(scales.k), m.n_lines)
     if kind == "affinity":
         return T.initial_head(scales, m.speed, m.mass_flow, m.pressure_ratio)
     if kind == "canova":
@@ -639,7 +642,7 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
             res = least_squares(trend_pr_residual(so), jnp.asarray(fp["trend"]["similarity"]),
                                 {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": fp["y"],
                                  "ref": fp["ref"], "mband": fp["mband"], "end": fp["end"]},
-                                weights=fp["mask"], max_steps=max_steps)
+                                weights=fp["mask"], free=T.similarity_free(m.n_lines), max_steps=max_steps)
             fp["trend"] = {"canova": kc, "similarity": np.asarray(res.params)}
             results["trend_above"] = res
     elif family.trend == "mlp":
@@ -649,10 +652,11 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
         results.update(mlp_results)
         notes.extend(mlp_notes)
     elif family.trend != "none":
+        free = T.similarity_free(m.n_lines) if family.trend == "similarity" else None
         res = least_squares(trend_pr_residual(opts), _jnp(fp["trend"]),
                             {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": fp["y"],
                              "ref": fp["ref"], "mband": fp["mband"], "end": fp["end"]},
-                            weights=fp["mask"], max_steps=max_steps)
+                            weights=fp["mask"], free=free, max_steps=max_steps)
         fp["trend"] = _np(res.params)
         results["trend"] = res
     # 2. radii by LOSO

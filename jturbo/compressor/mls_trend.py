@@ -27,7 +27,8 @@ of the MLP family too). ``n_e`` is N_rel with the polynomial's speed argument co
 above the top line and below the lowest (``band = (a, b, n_min)``), then saturating smoothly (C²,
 soft_cap/soft_floor) within ``b`` more: far outside the map the line *shape* H(x) stays that of the
 boundary lines, the head still scales with n². Finite for every input (q_end(0) = e0 > 0), Pi_T -> 1 as
-N -> 0. Coefficients dimensionless; (3, 3) array ``c[j, i]``.
+N -> 0. Coefficients dimensionless; (3, 3) array ``c[j, i]``; the speed powers i above the number of
+mapped lines - 1 are held at 0 (:func:`similarity_free`).
 
 Pressure-ratio trend ``kind="canova"``: the Canova grey-box flow model
 ``Psi = (k1 + k2 Phi)/(k3 - Phi)``, k_i linear in Ma (spec (2.40)–(2.41)), with its pole guard and line
@@ -299,14 +300,26 @@ def initial_head(scales, speed, flow, pressure_ratio_data) -> np.ndarray:
     return sol.reshape(3, 2)
 
 
-def initial_similarity(speed, flow, pressure_ratio_data, end, speed_top, k: float) -> np.ndarray:
-    """Linear least squares of H = h / n² on the similarity features (start of the trend fit), (3, 3)."""
+def similarity_free(n_lines: int) -> np.ndarray:
+    """Free coefficients of the similarity head polynomial, (3, 3) booleans: the degree in speed is at most
+    ``n_lines - 1`` (a quadratic in N through two speed lines is not determined: its free direction is
+    fixed by nothing in the data, and one spacing above the map it gave pressure ratios of ~80 where 4.8
+    was measured, NASA HECC vaneless baseline fitted on its two lowest lines)."""
+    degree = max(0, min(SIM_COEF[1] - 1, int(n_lines) - 1))
+    return np.broadcast_to(np.arange(SIM_COEF[1]) <= degree, SIM_COEF).copy()
+
+
+def initial_similarity(speed, flow, pressure_ratio_data, end, speed_top, k: float, n_lines: int) -> np.ndarray:
+    """Linear least squares of H = h / n² on the similarity features (start of the trend fit), (3, 3);
+    the speed powers above ``n_lines - 1`` are 0 (:func:`similarity_free`)."""
     speed, flow, pr = (np.asarray(a, float) for a in (speed, flow, pressure_ratio_data))
     n = speed / speed_top
     x = flow / (end[0] + end[1] * speed)
     h = pr ** ((k - 1.0) / k) - 1.0
+    free = similarity_free(n_lines).ravel()
     A = np.column_stack([x**j * n**i for j in range(SIM_COEF[0]) for i in range(SIM_COEF[1])])
-    sol, *_ = np.linalg.lstsq(A, h / (n * n), rcond=None)
+    sol = np.zeros(free.size)
+    sol[free], *_ = np.linalg.lstsq(A[:, free], h / (n * n), rcond=None)
     return sol.reshape(SIM_COEF)
 
 

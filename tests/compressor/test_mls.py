@@ -257,6 +257,31 @@ def test_gt35v_leave_one_speed_line_out(gt35v):
     assert all_rms <= 0.03, all_rms
 
 
+def test_two_speed_lines_extrapolate_upward_without_wild_values():
+    """A map of two speed lines fixes no quadratic speed dependence of the similarity trend: its speed
+    degree is limited to 1 (:func:`jturbo.compressor.mls_trend.similarity_free`). NASA HECC vaneless
+    baseline fitted on its two lowest lines: the two lines above (one and two spacings) within 1 % and
+    2 % (0.85 % and 1.70 % measured; a free quadratic gave 622 % and 17000 %, pressure ratios up to
+    2470 where 4.8 was measured)."""
+    m = read_map(CANONICAL / "nasa_hecc_vaneless_baseline_metal_inlet_12mil.csv")
+    order = np.argsort(m.line_speeds)
+    fit = MLS().fit(m.select(np.isin(m.line, order[:2])))
+    sim = np.asarray(fit.params["flow"]["trend"]["similarity"])
+    assert np.all(sim[:, 2] == 0.0) and np.all(sim[:, 1] != 0.0)
+    for j, tol in zip(order[2:], (0.01, 0.02)):
+        ix = m.line == j
+        e = fit.predict_pressure_ratio(m.speed[ix], m.mass_flow[ix]) / m.pressure_ratio[ix] - 1.0
+        assert rms(e) <= tol, (j, rms(e))
+
+
+def test_similarity_speed_degree_follows_the_number_of_lines():
+    from jturbo.compressor import mls_trend as T
+
+    assert T.similarity_free(1).tolist() == [[True, False, False]] * 3
+    assert T.similarity_free(2).tolist() == [[True, True, False]] * 3
+    assert np.all(T.similarity_free(3)) and np.all(T.similarity_free(12))
+
+
 def test_default_trend_is_canova_on_the_map_and_similarity_above(gt35v, fit_plain):
     """Pi_T of the default trend: Canova (frozen) up to the top line, similarity from one line spacing above,
     C¹ in speed through the blend (automatic derivative = central difference, both band edges)."""
