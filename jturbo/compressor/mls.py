@@ -75,6 +75,15 @@ scale per axis"):
    ``PHYSICS_GRID_MLP`` = 80 speeds x 24 flows (as dense in speed as the MLP family's own penalty grid:
    between grid speeds a network can still rise or cross).
 
+   Limitation (measured, not solved): the refit moves the trend only, and inside the data the MLS follows
+   the nodes, so it cannot remove a small wiggle of the correction between the nodes of a monotone line.
+   GT35V passes spec 02 §2.8 items 1, 2, 4, 5, 6; on the lab's default sanity grid (321 flows a line) with
+   ``physics_weight`` 3 item 2 fails on the other canonical maps with rises of 1e-5 to 7e-4 relative per
+   1/320 of a line, inside the mapped range (HECC vaneless 1.1e-4, TD00 5.7e-4, TD01 7.1e-4, Eckardt A
+   3.1e-4, O 5.2e-5, vaned diffuser 1.1e-5; radcomp10 1.9e-2 on its top line, whose measured choke is
+   vertical), while the measured lines themselves never rise right of their top. Fixed larger radii
+   remove it on some maps and not on others (Eckardt A: none at r_v = 1; HECC vaneless: still 2.9e-4).
+
 Valid range. :meth:`MLS.flow_limits` ends each speed line where the trend head reaches zero
 (Pi_T = 1; capped at 1.5 x the largest mapped flow). The model is defined and finite for every finite
 input; :func:`extrapolating` says where it extrapolates (outside the data hull: speed outside the mapped
@@ -187,6 +196,19 @@ and on radcomp10. The choke flow growth of the next line is what decides: with t
 of the GT35V top training line, a flow scale of 0.95 x proportional to speed (measured: 0.944) gives
 2.3 %, 0.97 gives 6.3 %; the top two training lines give 0.965 (5.2 %), global affine / concave
 quadratic / saturating-exponential fits of all the lines' largest flows 1.03 / 0.98 / 1.00.
+
+Trend chosen per fit by nested cross-validation (tried, not adopted): in every outer fold, the lab's
+``loso`` of the MLS with the default and with the MLP trend on the fold's own lines (each inner fit
+refitted without its line), the trend with the smaller inner RMS used. Outer LOSO RMS, default / MLP /
+chosen: GT35V 2.40 / 0.97 / 2.36 % (the three top folds choose the default: in them the MLP extrapolates
+its own top line worse, inner 3.0 vs 3.6, 3.3 vs 4.9, 1.84 vs 1.94 %), HECC vaneless 0.77 / 0.34 / 0.34,
+radcomp10 4.34 / 26.3 / 4.34, HECC vaned 8.08 / 87.9 / 8.36, axi3_2 7.93 / 4.20 / 4.16, TD00 0.76 / 13.0 /
+0.76, TD01 0.81 / 2.03 / 0.81, Eckardt A 1.19 / 0.88 / 1.19, O 1.07 / 1.20 / 1.07. A safe selector (it
+never loses much) but it does not reach the thesis' figure on GT35V, at about (lines - 1) x 2 extra fits
+per fit. Restricting the inner score to the inner interior lines picks the MLP on the HECC vaned diffuser
+(87.9 %). Where the MLP trend fails it is a cliff: the network reproduces the near-vertical choke segments
+of the neighbouring lines with a steep tanh, and for the left-out line the cliff lies a little left of its
+choke points (radcomp10 line 0.965: trend 0.02 at a measured 7.8; TD00 line 0.95: 0.25 at 3.77).
 """
 
 from __future__ import annotations
