@@ -704,6 +704,10 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
             from jturbo.compressor.mlp import CompressorMLP
 
             free = CompressorMLP.free_mask(fp["trend"])
+        elif family.trend == "similarity":
+            free = T.similarity_free(m.n_lines)
+        elif family.trend == "canova_similarity":
+            free = {"canova": True, "similarity": T.similarity_free(m.n_lines)}
         res = least_squares(physics_pr_residual(opts), _jnp(fp["trend"]), data, weights=w, free=free,
                             max_steps=max_steps)
         fp["trend"] = _np(res.params)

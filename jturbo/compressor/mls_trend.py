@@ -319,7 +319,7 @@ def initial_similarity(speed, flow, pressure_ratio_data, end, speed_top, k: floa
     free = similarity_free(n_lines).ravel()
     A = np.column_stack([x**j * n**i for j in range(SIM_COEF[0]) for i in range(SIM_COEF[1])])
     sol = np.zeros(free.size)
-    sol[free], *_ = np.linalg.lstsq(A[:, free], h / (n * n), rcond=None)
+    sol[free] = np.linalg.lstsq(A[:, free], h / (n * n), rcond=None)[0]
     return sol.reshape(SIM_COEF)
 
 

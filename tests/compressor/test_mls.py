@@ -272,6 +272,9 @@ def test_two_speed_lines_extrapolate_upward_without_wild_values():
         ix = m.line == j
         e = fit.predict_pressure_ratio(m.speed[ix], m.mass_flow[ix]) / m.pressure_ratio[ix] - 1.0
         assert rms(e) <= tol, (j, rms(e))
+    # the physics refit of the trend keeps the rule
+    phys = MLS().fit(m.select(np.isin(m.line, order[:2])), physics_weight=2.0)
+    assert np.all(np.asarray(phys.params["flow"]["trend"]["similarity"])[:, 2] == 0.0)
 
 
 def test_similarity_speed_degree_follows_the_number_of_lines():
