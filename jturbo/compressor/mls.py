@@ -434,7 +434,8 @@ class MLS(AbstractCompressorFamily):
         physics_weight: weight of the spec 02 §2.8 penalties in the trend refit (0: plain fit).
         fit_radii: choose the radii by the LOSO error (False: keep the start radii).
         radii: start radii ``(r_u / line spacing, r_v)`` (defaults 2.0 and 0.5).
-        max_steps: Levenberg–Marquardt iteration cap per stage (not of the MLP trend's own multistart).
+        max_steps: Levenberg–Marquardt iteration cap per stage (not of the MLP trend's own multistart; the
+            default is the Canova family's, whose fit is the Canova trend).
         mlp_starts: multistart size of the MLP trend (``trend="mlp"`` only).
     """
 
@@ -453,7 +454,7 @@ class MLS(AbstractCompressorFamily):
     physics_weight: float = 0.0
     fit_radii: bool = True
     radii: tuple = (R_U_START, R_V_START)
-    max_steps: int = 200
+    max_steps: int = 300
     mlp_starts: int = MLP_STARTS
 
     def __post_init__(self):
@@ -630,7 +631,7 @@ def fit_mlp_trend(family: MLS, m: CompressorMap):
     return trend, results, notes
 
 
-def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weight: float = 0.0) -> CompressorFit:
+def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weight: float = 0.0) -> CompressorFit:
     """The MLS fit of the module docstring (trend, LOSO radii, optional physics refit; then efficiency)."""
     from jturbo.fitting import least_squares
 
@@ -653,8 +654,10 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
     # 1. pressure-ratio trend
     if family.trend in ("canova", "canova_similarity"):
         from jturbo.compressor import rational_fit as rfit
+        from jturbo.compressor.canova import Canova
 
-        cf, _, _ = rfit.fit_flow(m, scales, "II", fit_margin=0.015, mach_extrap=1.25, max_steps=max_steps)
+        cf, _, _ = rfit.fit_flow(m, scales, "II", fit_margin=Canova.fit_margin, mach_extrap=Canova.mach_extrap,
+                                 max_steps=max_steps)
         kc = {k: np.asarray(v, float) for k, v in cf.params.items()}
         results["trend"] = cf.result
         if family.trend == "canova":
@@ -707,9 +710,14 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 200, physics_weig
         elif family.trend == "similarity":
             free = T.similarity_free(m.n_lines)
         elif family.trend == "canova_similarity":
-            free = {"canova": True, "similarity": T.similarity_free(m.n_lines)}
+            # the penalty grid ends at the top mapped speed, where the similarity part has weight 0: it is
+            # not identifiable there (freeing it made every such refit end rank-deficient, "not converged")
+            free = {"canova": True, "similarity": False}
+        # a network's Jacobian is rank-deficient at every optimum (hidden-unit symmetries, saturated units):
+        # not a failure (the MLP family fits its networks the same way)
+        cov = False if family.trend == "mlp" else "auto"
         res = least_squares(physics_pr_residual(opts), _jnp(fp["trend"]), data, weights=w, free=free,
-                            max_steps=max_steps)
+                            max_steps=max_steps, covariance=cov)
         fp["trend"] = _np(res.params)
         results["physics"] = res
         notes.append(f"mls: pressure-ratio trend refitted with physics penalties (weight {physics_weight:g})")

@@ -324,6 +324,8 @@ def test_gt35v_physics_penalties(gt35v, fit_plain, fit_physics):
     e1 = fit_physics.predict_pressure_ratio(gt35v.speed, gt35v.mass_flow) / gt35v.pressure_ratio - 1.0
     assert rms(e1) - rms(e0) <= 0.003
     assert "physics" in fit_physics.results
+    # the refit converges (its similarity part has no weight on the penalty grid and is held)
+    assert fit_physics.results["physics"].converged and fit_physics.converged
 
 
 def test_physics_weight_zero_is_the_plain_fit(gt35v, fit_plain):

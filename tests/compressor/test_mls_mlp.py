@@ -108,7 +108,7 @@ def test_mlp_physics_path_passes_spec_items(gt35v, fit_all):
     rows = {r["check"]: r for r in sanity_scores(fit, gt35v, speed_min=20000.0)}
     failed = [c for c in REQUIRED if not rows[c]["passed"]]
     assert not failed, [rows[c]["message"] for c in failed]
-    assert "physics" in fit.results
+    assert "physics" in fit.results and fit.converged, fit.notes
     t0, t1 = fit_all.params["flow"]["trend"], fit.params["flow"]["trend"]
     for k in ("ref", "line_end"):
         np.testing.assert_array_equal(t0[k], t1[k])
