@@ -70,7 +70,9 @@ scale per axis"):
    correction)) on that module's virtual grid; the residual vector is ``[relative trend error,
    physics_weight * penalties]``. Inside the data the MLS correction absorbs the trend change, so the
    in-map error hardly moves. Efficiency needs no penalty: it lies in (0, 1) by construction.
-   ``physics_weight = 0`` is the plain fit. With ``trend="mlp"`` the refitted coefficients are the
+   ``physics_weight = 0`` is the plain fit. With the default trend only its Canova part is refitted: the
+   grid ends at the top mapped speed, where the similarity part has weight 0 (freed, it made every such
+   refit end rank-deficient, i.e. "not converged"). With ``trend="mlp"`` the refitted coefficients are the
    network's weights and biases (its data-derived constants ``ref``, ``line_end`` held) and the grid is
    ``PHYSICS_GRID_MLP`` = 80 speeds x 24 flows (as dense in speed as the MLP family's own penalty grid:
    between grid speeds a network can still rise or cross).
