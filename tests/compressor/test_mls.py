@@ -272,13 +272,18 @@ def test_two_speed_lines_extrapolate_upward_without_wild_values():
         ix = m.line == j
         e = fit.predict_pressure_ratio(m.speed[ix], m.mass_flow[ix]) / m.pressure_ratio[ix] - 1.0
         assert rms(e) <= tol, (j, rms(e))
-    # the physics refit of the trend keeps the rule
-    phys = MLS().fit(m.select(np.isin(m.line, order[:2])), physics_weight=2.0)
-    assert np.all(np.asarray(phys.params["flow"]["trend"]["similarity"])[:, 2] == 0.0)
+    # the physics refit of a similarity trend keeps the rule (the default trend holds its similarity part)
+    phys = MLS(trend="similarity").fit(m.select(np.isin(m.line, order[:2])), physics_weight=2.0)
+    assert "physics" in phys.results
+    assert np.all(np.asarray(phys.params["flow"]["trend"])[:, 2] == 0.0)
 
 
 def test_similarity_speed_degree_follows_the_number_of_lines():
     from jturbo.compressor import mls_trend as T
+    from jturbo.compressor.canova import Canova
+
+    # the Canova trend is the Canova family's fit: the same step cap, margin and extrapolation range
+    assert MLS.max_steps == Canova.max_steps
 
     assert T.similarity_free(1).tolist() == [[True, False, False]] * 3
     assert T.similarity_free(2).tolist() == [[True, True, False]] * 3
