@@ -77,14 +77,16 @@ scale per axis"):
    ``PHYSICS_GRID_MLP`` = 80 speeds x 24 flows (as dense in speed as the MLP family's own penalty grid:
    between grid speeds a network can still rise or cross).
 
-   Limitation (measured, not solved): the refit moves the trend only, and inside the data the MLS follows
-   the nodes, so it cannot remove a small wiggle of the correction between the nodes of a monotone line.
-   GT35V passes spec 02 §2.8 items 1, 2, 4, 5, 6; on the lab's default sanity grid (321 flows a line) with
-   ``physics_weight`` 3 item 2 fails on the other canonical maps with rises of 1e-5 to 7e-4 relative per
-   1/320 of a line, inside the mapped range (HECC vaneless 1.1e-4, TD00 5.7e-4, TD01 7.1e-4, Eckardt A
-   3.1e-4, O 5.2e-5, vaned diffuser 1.1e-5; radcomp10 1.9e-2 on its top line, whose measured choke is
-   vertical), while the measured lines themselves never rise right of their top. Fixed larger radii
-   remove it on some maps and not on others (Eckardt A: none at r_v = 1; HECC vaneless: still 2.9e-4).
+   Limitation (measured, not solved): GT35V passes spec 02 §2.8 items 1, 2, 4, 5, 6; on the lab's default
+   sanity grid (321 flows a line) with ``physics_weight`` 3 item 2 fails on the other canonical maps, with
+   rises of 1e-5 to 1e-3 relative per 1/320 of a line (more on radcomp10, whose measured chokes are
+   vertical). The failing lines have their maximum at zero flow: the Canova trend falls
+   monotonically from zero flow (the form (2.40) has no hump), left of the surge points the model is that
+   trend times the held correction, and where the measured line peaks right of its surge point (HECC
+   vaneless 0.85 line +0.7 %, TD00/TD01 lowest lines +1.1/+1.2 %, every Eckardt O line +1.5 to +3.2 %,
+   NPSS axi3_2) or is flat there (Eckardt A), the model rises again from the surge point to the measured
+   peak: a rise right of a top at zero flow. The refit cannot give the Canova form a surge branch (a
+   zero-flow head below the peak); that needs a trend with one. Fixed larger radii help on some maps only.
 
 Valid range. :meth:`MLS.flow_limits` ends each speed line where the trend head reaches zero
 (Pi_T = 1; capped at 1.5 x the largest mapped flow). The model is defined and finite for every finite

@@ -21,7 +21,13 @@ compiled fit):
   that follows the map reaches Pi ~ 1 (or less) at the line end;
 - flows on each line: ``n_flow`` equally spaced fractions of the line end, from 0 to ``q_end(N)``; when the
   caller passes the family's flow limit (``flow_limit_fn``), the line ends at ``min(q_end, limit)``
-  (the limit held constant in the derivatives: a family's pole guard is not a place to evaluate).
+  (the limit held constant in the derivatives: a family's pole guard is not a place to evaluate). A
+  limit of 0 is an empty valid range (the head is below Pi = 1 already at zero flow, e.g. a Canova line
+  far below the map whose zero-flow head k1/k3 < 0): that line collapses to the point q = 0, where
+  penalties 2 and 4 still see its zero-flow pressure ratio. (It used to run to ``q_end``, far beyond
+  the model's range, where the crossing penalty against the next line was large; the refits then moved
+  the Canova pole below zero flow at standstill: HECC TD00, Pi(N_eps, 0) = 0.3, the ratio floor, for the
+  ``canova`` and ``mls`` families.)
 
 Normalisation constants in the grid: ``pr_max`` (largest mapped pressure ratio), ``flow_max`` (largest mapped
 flow), the speeds and the affine line end ``choke = (c0, c1)``.
@@ -164,12 +170,13 @@ def virtual_grid(m: CompressorMap, scales=None, *, speed_fraction: float = SPEED
 
 
 def grid_flows(grid: dict, flow_limit_fn=None):
-    """(speeds (S,), flows (S, F)) of the grid lines; line ends capped by ``flow_limit_fn(speed)``."""
+    """(speeds (S,), flows (S, F)) of the grid lines; line ends capped by ``flow_limit_fn(speed)`` (a limit of
+    0, an empty valid range, collapses the line to q = 0; a non-finite one leaves ``q_end``)."""
     speeds = grid["speeds"]
     ends = grid["line_end"]
     if flow_limit_fn is not None:
         lim = jax.lax.stop_gradient(jax.vmap(flow_limit_fn)(speeds))
-        ends = jnp.where(jnp.isfinite(lim) & (lim > 0), jnp.minimum(ends, lim), ends)
+        ends = jnp.where(jnp.isfinite(lim), jnp.minimum(ends, jnp.maximum(lim, 0.0)), ends)
     return speeds, ends[:, None] * grid["frac"][None, :]
 
 

@@ -147,6 +147,39 @@ def test_penalty_gradient_matches_finite_differences(gt35v):
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9)
 
 
+def test_an_empty_valid_range_collapses_the_grid_line_to_zero_flow(gt35v):
+    """The family's flow limit caps each grid line; a limit of 0 or below (no valid range: the head is below
+    Pi = 1 already at zero flow) puts the whole line at q = 0 (it used to run to the nominal line end, far
+    beyond the model's range); a non-finite limit leaves the nominal end."""
+    g = physics.virtual_grid(gt35v, None, n_speeds=4, n_flow=5)
+    speeds, end = np.asarray(g["speeds"]), np.asarray(g["line_end"])
+    limits = jnp.asarray([0.0, -1.0, 0.5 * end[2], np.inf, np.nan])  # one per grid speed
+
+    def limit(speed):
+        return limits[jnp.argmin(jnp.abs(jnp.asarray(speeds) - speed))]
+
+    _, q = physics.grid_flows(g, limit)
+    q, frac = np.asarray(q), np.linspace(0.0, 1.0, 5)
+    np.testing.assert_array_equal(q[:2], 0.0)
+    np.testing.assert_allclose(q[2], 0.5 * end[2] * frac, rtol=1e-12)
+    np.testing.assert_allclose(q[3:], end[3:, None] * frac[None, :], rtol=1e-12)
+
+
+@pytest.mark.parametrize("family", ["canova", "mls"])
+def test_physics_keeps_the_standstill_limit_where_low_lines_have_no_valid_range(family):
+    """NASA HECC TD00 (lowest line at 75 % of the top speed): the Canova lines below ~14 % speed have a
+    negative zero-flow head (no valid range). Before the empty-range rule of the grid, the penalised fits
+    moved the Canova pole below zero flow at standstill and Pi(N_eps, 0) fell to the ratio floor 0.3 (item 1
+    failed by 0.7); now item 1 holds and the pole stays right of zero flow."""
+    m = jturbo.read_map(CANONICAL / "nasa_hecc_vaneless_transition_duct_TD00_12mil.csv")
+    fit = jturbo.fit(m, family=family, physics_weight=physics.DEFAULT_WEIGHT)
+    rows = {r["check"]: r for r in sanity_scores(fit, m)}
+    assert rows["zero_flow_zero_speed"]["passed"], rows["zero_flow_zero_speed"]["message"]
+    k3 = fit.params["flow"]["k3"] if family == "canova" else fit.params["flow"]["trend"]["canova"]["k3"]
+    assert k3[0] > 0.0  # k3 at Ma = 0
+    assert fit.converged
+
+
 @pytest.fixture(scope="module")
 def jk_plain(gt35v):
     return jturbo.fit(gt35v, family="jensen_kristensen")
