@@ -164,9 +164,15 @@ points; default in brackets): GT35V 1.60 (2.69), in map 0.32 (0.70); HECC vanele
 axi3_2 3.58 (4.88); radcomp10 19.0 (3.66: the same fold as above, 55.6 on its line); HECC vaned
 diffuser 6.57 (4.17). Cost: the lab's 11 GT35V fits (in_map, drop_*, 7 loso folds), warm, 2-core CPU
 shared with other jobs: 1.7–1.8 s against 1.1–1.4 s for the default trend (the network's multistart:
-with 32 starts 1.6 s and 0.99 % LOSO, with 16 starts 1.13 %). The thesis'
-±1 % is met inside the map and between lines, not for a line extrapolated upward: the GT35V top line
-chokes steeply at a lower flow than the lines below predict.
+with 32 starts 1.6 s and 0.99 % LOSO, with 16 starts 1.13 %).
+
+The thesis' figure and what it covers (seed 000, §2.4.1): the MLS "is able to predict flow curves between
+two measured turbo compressor speeds. The error is found to be around ±1%", and "it cannot extrapolate to
+low turbo compressor speeds". Measured like that (every interior GT35V line left out in turn, predicted
+from the others, RMS over all its points): 0.92 % with the default trend (in map 0.55 %). The end lines
+left out are extrapolations in speed, outside the thesis' claim: all lines together 2.40 % (default) and
+0.97 % (``trend="mlp"``, not the default for the reasons above); the GT35V top line chokes steeply at a
+lower flow than the lines below predict.
 
 Rules tried for the line above the map and not adopted (lab ``loso``, pressure-ratio RMS of the *top*
 line left out, default in the first column; every rule evaluated with the left-out line unseen, on

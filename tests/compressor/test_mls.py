@@ -233,7 +233,9 @@ def test_gt35v_in_map_accuracy(gt35v, fit_plain):
 def test_gt35v_leave_one_speed_line_out(gt35v):
     """Every speed line predicted by a fit (trends and radii) that never saw it.
 
-    Interior lines (interpolation in speed): the thesis' ±1 %. The end lines are extrapolations: the
+    Interior lines (interpolation in speed): the thesis' ±1 % ("able to predict flow curves between two
+    measured turbo compressor speeds. The error is found to be around ±1%", seed 000 §2.4.1; 0.92 %
+    measured). The end lines are extrapolations: the
     lowest within 1.5 % (the Canova trend below the map, half the correction carried), the top line by
     the similarity trend above the map (5.7 % measured: its steep choke lies at a lower flow than the
     lines below predict); all lines together 2.4 % measured (5.0 % with the frozen Canova trend)."""
