@@ -27,7 +27,7 @@ compiled fit):
   penalties 2 and 4 still see its zero-flow pressure ratio. (It used to run to ``q_end``, far beyond
   the model's range, where the crossing penalty against the next line was large; the refits then moved
   the Canova pole below zero flow at standstill: HECC TD00, Pi(N_eps, 0) = 0.3, the ratio floor, for the
-  ``canova`` and ``mls`` families.)
+  ``canova``, ``jensen_kristensen``, ``mls`` and ``hybrid`` families.)
 
 Normalisation constants in the grid: ``pr_max`` (largest mapped pressure ratio), ``flow_max`` (largest mapped
 flow), the speeds and the affine line end ``choke = (c0, c1)``.
