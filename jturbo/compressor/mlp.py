@@ -83,9 +83,11 @@ Model II uses penalties 1–6 of :func:`jturbo.compressor.physics.penalty_residu
 is left out, see :func:`_penalties_ii`); Model I states the requirements through the Model I network
 (:func:`model1_penalties`). GT35V, physics_weight 3: 0.659 % / 1.01 points (plain 0.486 % / 1.436: PR
 +0.17 points, efficiency -0.43), §2.8 items 1, 2, 4, 5, 6 pass on the 20 krpm–zero-flow grid; Model I
-4.03 % flow RMS. On the default sanity grid (from 10 % of the lowest speed) other maps can still fail
-item 2: NASA HECC vaneless baseline (the previous procedure too), GSPy radcomp10, vaneless TD00 on its top
-line (the previous procedure passed; 8 polish starts pass, at ~2.7x the physics fit's time). Penalising all
+4.03 % flow RMS. On the default sanity grid (from 10 % of the lowest speed), with the monotone penalty
+weighted by sqrt(F - 1) (:mod:`jturbo.compressor.physics`, penalty 3), item 2 passes on GSPy radcomp10,
+HECC TD00, TD01 and Eckardt A (without the factor it failed on the first two) and still fails on the
+HECC vaned diffuser (5 of 24 grid lines: 3 below the map, 2 near its top), HECC vaneless baseline (1),
+Eckardt O (6) and NPSS axi3_2 (2, far below the map). Penalising all
 starts instead (``penalised_multistart=True``) costs ~40x the time; the statistics are then those of the
 penalised starts.
 

@@ -40,9 +40,15 @@ Levenberg–Marquardt works). With P the pressure ratio on the grid (S speeds x 
 
 1. ``Pi(N_eps, 0) - 1`` (one residual): Pi -> 1 at zero speed and flow (§2.8 item 1);
 2. ``relu(1 - P[:, 0])``: the zero-flow pressure ratio is at least 1 (a compressor at rest builds up);
-3. ``relu(P[:, i+1] - P[:, i]) / Pl`` for every interval right of the line's grid maximum (§2.8 item 2:
-   non-increasing right of the zero-slope point; the maximum is located on the grid and held constant);
-   the finite difference integrates ``relu(dPi/dq)`` over one grid cell. Left of the maximum,
+3. ``sqrt(F - 1) relu(P[:, i+1] - P[:, i]) / Pl`` for every interval right of the line's grid maximum
+   (§2.8 item 2: non-increasing right of the zero-slope point; the maximum is located on the grid and held
+   constant); the finite difference integrates ``relu(dPi/dq)`` over one grid cell. The factor makes the
+   cost of a smooth rise independent of the grid density: a relative rise R spread over a fraction a of a
+   line costs R² / a (R² over the whole line: as much as an error R at one measured point), where without
+   it the cost fell as 1/(F - 1) and a rise of ~1 % spread along a line was nearly free (measured with
+   ``physics_weight`` 3: the MLP family then left rises on 6 of 8 canonical compressor maps besides GT35V,
+   4 with the factor; the MLS and hybrid families change by -2 to +2 of 24 grid lines a map, their
+   rises having another cause, see :mod:`jturbo.compressor.mls`). Left of the maximum,
    ``relu(P[:, i] - P[:, i+1]) / Pl``: the surge branch rises to the top (each line is unimodal). Without
    it a line whose zero-flow pressure ratio just exceeds its hump has a dip followed by a rise right of its
    maximum — between two grid speeds, where item 2 would not see it;
@@ -201,7 +207,8 @@ def pressure_ratio_penalties(pressure_ratio_fn, grid: dict, flow_limit_fn=None):
     top = jnp.argmax(jax.lax.stop_gradient(p), axis=1)
     right = jnp.arange(F - 1)[None, :] >= top[:, None]
     dp = jnp.diff(p, axis=1) / scale[:, 1:]
-    r_mono = jnp.where(right, _relu(dp), _relu(-dp))
+    # x sqrt(F - 1): a rise spread over a fraction of the line costs the same on any grid density (module docstring)
+    r_mono = jnp.where(right, _relu(dp), _relu(-dp)) * jnp.sqrt(F - 1.0)
     common = q[:-1] <= q[1:, -1:] * (1.0 + 1e-12)
     gap = jax.lax.stop_gradient(jnp.maximum(p[1:, :1] - p[:-1, :1], 0.0))  # zero-flow gap of neighbours
     r_cross = jnp.where(common, _relu(p[:-1] + CROSS_MARGIN * gap - p_next) / scale[:-1], 0.0)
