@@ -103,6 +103,27 @@ def test_penalties_vanish_for_a_physical_analytic_map_and_smoothness_is_exact(gt
     np.testing.assert_allclose(parts["smooth"].reshape(S, F - 2), np.repeat(want[:, None], F - 2, 1), rtol=1e-8)
 
 
+@pytest.mark.parametrize("n_flow", [24, 96])
+def test_monotone_penalty_cost_of_a_smooth_rise_is_independent_of_the_grid(gt35v, n_flow):
+    """Every line Pi = 2 - a x + b x^2 (x = q / q_end): top at zero flow, a minimum at x0 = a/(2b), a rise
+    to the line end. The monotone penalty's cost per line tends to the integral of (dPi/dx / Pi)^2 over
+    [x0, 1] on any grid (the sqrt(F - 1) factor); without it the cost fell as 1/(F - 1)."""
+    from scipy.integrate import quad
+
+    a, b = 0.2, 0.15
+    g = physics.virtual_grid(gt35v, None, n_speeds=4, n_flow=n_flow)
+    c0, c1 = (float(v) for v in g["choke"])
+
+    def pr(s, q):
+        x = q / (c0 + c1 * s)
+        return 2.0 - a * x + b * x * x
+
+    S, F = g["speeds"].shape[0], n_flow
+    mono = _split(physics.pressure_ratio_penalties(pr, g), g)["mono"].reshape(S, F - 1)
+    want, _ = quad(lambda x: ((-a + 2.0 * b * x) / (2.0 - a * x + b * x * x)) ** 2, a / (2.0 * b), 1.0)
+    np.testing.assert_allclose(np.sum(mono**2, axis=1), want, rtol=0.02 if F < 50 else 0.005)  # measured 0.6 % and 0.07 % off
+
+
 def test_penalties_positive_for_unphysical_maps(gt35v):
     g = physics.virtual_grid(gt35v, None)
     n_top = float(np.max(gt35v.line_speeds))
