@@ -49,7 +49,7 @@ Levenberg–Marquardt works). With P the pressure ratio on the grid (S speeds x 
    ``physics_weight`` 3: the MLP family then left rises on 6 of 8 canonical compressor maps besides GT35V,
    4 with the factor; the MLS and hybrid families change by -2 to +2 of 24 grid lines a map, their
    rises having another cause, see :mod:`jturbo.compressor.mls`). Left of the maximum,
-   ``relu(P[:, i] - P[:, i+1]) / Pl``: the surge branch rises to the top (each line is unimodal). Without
+   ``sqrt(F - 1) relu(P[:, i] - P[:, i+1]) / Pl``: the surge branch rises to the top (each line is unimodal). Without
    it a line whose zero-flow pressure ratio just exceeds its hump has a dip followed by a rise right of its
    maximum — between two grid speeds, where item 2 would not see it;
 4. ``relu(P_j(q) + mu g_j - P_{j+1}(q)) / Pl`` at every flow of line j inside line j+1's range (§2.8 item

@@ -121,7 +121,8 @@ def test_monotone_penalty_cost_of_a_smooth_rise_is_independent_of_the_grid(gt35v
     S, F = g["speeds"].shape[0], n_flow
     mono = _split(physics.pressure_ratio_penalties(pr, g), g)["mono"].reshape(S, F - 1)
     want, _ = quad(lambda x: ((-a + 2.0 * b * x) / (2.0 - a * x + b * x * x)) ** 2, a / (2.0 * b), 1.0)
-    np.testing.assert_allclose(np.sum(mono**2, axis=1), want, rtol=0.02 if F < 50 else 0.005)  # measured 0.6 % and 0.07 % off
+    # measured 0.6 % and 0.07 % off the integral
+    np.testing.assert_allclose(np.sum(mono**2, axis=1), want, rtol=0.02 if F < 50 else 0.005)
 
 
 def test_penalties_positive_for_unphysical_maps(gt35v):
