@@ -18,7 +18,9 @@ from jturbo import __version__
 from jturbo.errors import JturboError
 
 #: command modules, in the order ``jturbo --help`` lists them
-_COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator")
+_COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator", "import")
+#: command -> module name, where the command is a Python keyword
+_MODULES = {"import": "import_"}
 
 EXIT_OK = 0
 EXIT_ERROR = 2
@@ -32,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"jturbo {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in _COMMANDS:
-        importlib.import_module(f"{__name__}.{name}").register(sub)
+        importlib.import_module(f"{__name__}.{_MODULES.get(name, name)}").register(sub)
     return parser
 
 

@@ -22,6 +22,9 @@ from jturbo.io.atomic import OutputExistsError, atomic_output, atomic_write_text
 from jturbo.io.canonical import format_canonical, parse_canonical, read_canonical, write_canonical
 from jturbo.io.sae import format_sae, parse_sae, read_sae, sae_point_order, write_sae
 from jturbo.io.surge import surge_line, with_surge_line
+from jturbo.io.gasturb import format_gasturb, parse_gasturb, read_gasturb, write_gasturb
+from jturbo.io.importer import import_map
+from jturbo.io.npss import parse_npss, read_npss
 
 FORMATS = ("canonical", "sae")
 EXTENSIONS = {".csv": "canonical", ".txt": "sae", ".sae": "sae", ".map": "sae", ".dat": "sae"}
@@ -120,4 +123,12 @@ __all__ = [
     "write_canonical",
     "write_map",
     "write_sae",
+    # foreign maps (jturbo.io.importer, .gasturb, .npss)
+    "format_gasturb",
+    "import_map",
+    "parse_gasturb",
+    "parse_npss",
+    "read_gasturb",
+    "read_npss",
+    "write_gasturb",
 ]
