@@ -209,8 +209,8 @@ def read_text_table(path, *, delimiter: str | None = None, decimal: str | None =
         raise MapValidationError("the file has no data lines", path=spath,
                                  expected="one row per map point (flow, speed, pressure ratio ...)")
     data_lines = [s for _, s in numbered]
-    # the header (if any) must not decide the delimiter's decimal mark: sniff without it when present
-    first_delim, _ = sniff_delimiter(data_lines[:1] + data_lines[1:50])
+    # the header (if any) must not decide the decimal mark: sniff again without it when present
+    first_delim, _ = sniff_delimiter(data_lines)
     first_cells = _split(data_lines[0], first_delim)
     has_header = not all(_is_number(c, ",") or _is_number(c, ".") for c in first_cells if c)
     body = data_lines[1:] if has_header else data_lines
