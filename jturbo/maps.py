@@ -44,6 +44,27 @@ TURBINE_FLOW_COLUMNS = ("mass_flow_corr_kg_s", "mass_flow_as_given", "flow_param
 DEFAULT_SPEED_REL_TOL = 0.01
 HIGH_EFFICIENCY_WARNING = 0.95
 
+# ---- plausibility bounds of map values (validate_map; docs/formats.md "Validation") --------------------
+#: smallest top speed of a map in an rpm column [rpm]. Turbomachinery maps run at thousands to
+#: hundreds of thousands of rpm (the slowest: large industrial/marine machines, ~3000 rpm); a top
+#: speed below 500 "rpm" is a speed in krpm (or a relative speed) in an rpm column.
+MIN_TOP_SPEED_RPM = 500.0
+#: largest top speed in an rpm column [rpm]: the fastest micro gas turbines run near 1e6 rpm.
+MAX_TOP_SPEED_RPM = 5.0e6
+#: largest top speed in a relative-speed column (1.0 = design; maps reach ~1.25): above, it is rpm or %.
+MAX_TOP_SPEED_REL = 3.0
+#: top speed range in a percent column: below 3 % it is a fraction (relative speed), above 300 % rpm.
+TOP_SPEED_PCT_RANGE = (3.0, 300.0)
+#: a speed (flow) below this fraction of the map's top speed (largest flow) is not a measured point of
+#: the map: a speed line spans surge to choke, and whole maps span ~1:20 in flow and from ~5 % speed up
+#: (windmilling); 1e-3 leaves a wide margin and rejects 0-like values (e.g. 1e-301) before any fit.
+MIN_FRACTION_OF_MAP = 1.0e-3
+#: smallest corrected mass flow [kg/s]: micro turbomachines pass ~1e-4 kg/s; 1e-6 kg/s = 1 mg/s.
+MIN_MASS_FLOW_KG_S = 1.0e-6
+#: smallest flow in an "as given" flow column (unit unknown; e.g. an SI flow parameter of a small
+#: turbine is ~1e-6): guards the fits against underflow, where products of flows vanish.
+MIN_FLOW_AS_GIVEN = 1.0e-12
+
 
 @dataclass(frozen=True)
 class MapMeta:
@@ -438,12 +459,62 @@ class TurbineMap(AbstractMap):
         }
 
 
+def _check_scales(m: AbstractMap, cols: dict, where) -> None:
+    """Unit and scale plausibility of a map with positive speeds and flows (see the bounds above)."""
+    speed, flow = np.asarray(m.speed), np.asarray(m.flow)
+    unit, scol, fcol = m.meta.speed_unit, cols["speed"], cols["mass_flow"]
+    top = int(np.argmax(speed))
+    s_max = float(speed[top])
+    if unit == "rpm" and s_max < MIN_TOP_SPEED_RPM:
+        likely = "a relative speed (use the column 'speed_corr_rel')" if s_max <= MAX_TOP_SPEED_REL else "krpm"
+        raise MapValidationError(
+            f"the top speed is {s_max!r} rpm, which looks like {likely}: turbomachinery maps run at "
+            f"thousands of rpm", column=scol, **where(top),
+            expected=f"speeds in rpm (top speed >= {MIN_TOP_SPEED_RPM:g} rpm; multiply krpm by 1000)")
+    if unit == "rpm" and s_max > MAX_TOP_SPEED_RPM:
+        raise MapValidationError(f"the top speed is {s_max!r} rpm, beyond any turbomachine", column=scol,
+                                 expected=f"speeds in rpm up to {MAX_TOP_SPEED_RPM:g}", **where(top))
+    if unit == "rel" and s_max > MAX_TOP_SPEED_REL:
+        likely = "percent" if s_max <= TOP_SPEED_PCT_RANGE[1] else "rpm"
+        raise MapValidationError(
+            f"the top relative speed is {s_max!r}, which looks like {likely}", column=scol, **where(top),
+            expected=f"relative speeds (1.0 = design, at most {MAX_TOP_SPEED_REL:g}); rpm go in "
+                     "'speed_corr_rpm'")
+    lo_pct, hi_pct = TOP_SPEED_PCT_RANGE
+    if unit == "pct" and not lo_pct <= s_max <= hi_pct:
+        likely = "a fraction (relative speed): multiply by 100" if s_max < lo_pct else "rpm"
+        raise MapValidationError(f"the top speed is {s_max!r} %, which looks like {likely}", column=scol,
+                                 expected=f"percent of design speed (top speed {lo_pct:g}...{hi_pct:g} %)",
+                                 **where(top))
+    low = np.flatnonzero(speed < MIN_FRACTION_OF_MAP * s_max)
+    if low.size:
+        i = int(low[0])
+        raise MapValidationError(
+            f"speed {float(speed[i])!r} is below {MIN_FRACTION_OF_MAP:g} x the top speed {s_max!r}: not a "
+            "measured speed line", column=scol, **where(i),
+            expected="speed lines within the map's range (check for a 0-like value or a unit mix-up)")
+    q_max = float(np.max(flow))
+    floor = MIN_MASS_FLOW_KG_S if fcol == "mass_flow_corr_kg_s" else MIN_FLOW_AS_GIVEN
+    tiny = np.flatnonzero((flow < MIN_FRACTION_OF_MAP * q_max) | (flow < floor))
+    if tiny.size:
+        i = int(tiny[0])
+        unit_text = " kg/s" if fcol == "mass_flow_corr_kg_s" else ""
+        raise MapValidationError(
+            f"flow {float(flow[i])!r} is implausibly small (largest flow of the map {q_max!r})", column=fcol,
+            expected=f"a flow of at least {MIN_FRACTION_OF_MAP:g} x the largest flow and at least "
+                     f"{floor:g}{unit_text}", **where(i))
+
+
 def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) -> list[str]:
     """Check a map's values; raise :class:`MapValidationError` on errors, return warnings.
 
     ``file_lines[i]`` (optional) is the file line number of point ``i``, so that errors from a reader
-    name the line. Errors: NaN/inf, speed or flow < 0, ratio <= 0, efficiency outside (0, 1],
-    vane position outside [0, 1], a speed line with fewer than 2 points, duplicated points.
+    name the line. Errors: NaN/inf; speed or flow <= 0; a compressor pressure ratio < 1 (1 is the
+    no-work point of gas-turbine maps) or a turbine expansion ratio <= 1; efficiency outside (0, 1]
+    (0 only at ratio 1); vane position outside [0, 1]; implausible scales (:func:`_check_scales`:
+    speed units, speeds or flows below :data:`MIN_FRACTION_OF_MAP` of the map's largest, flows below
+    :data:`MIN_MASS_FLOW_KG_S` / :data:`MIN_FLOW_AS_GIVEN`); a speed line with fewer than 2 points;
+    duplicated points.
     Warnings: reference conditions absent, efficiency >= 0.95, a compressor speed line whose pressure
     ratio rises with flow somewhere (a positive-slope segment, usually the surge side).
     """
@@ -458,15 +529,22 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
         if bad.size:
             raise MapValidationError(f"value {a[bad[0]]} is not finite", column=c,
                                      expected="a finite number", **where(bad[0]))
+    ratio_field = "pressure_ratio" if m.kind == "compressor" else "expansion_ratio"
+    if m.kind == "compressor":
+        ratio_check = (lambda a: a < 1.0,
+                       "a pressure ratio >= 1 (a compressor raises the pressure; 1 only at the no-work "
+                       "points of gas-turbine maps)")
+    else:
+        ratio_check = (lambda a: a <= 1.0, "an expansion ratio p_in/p_out > 1 (a turbine expands the gas)")
     checks = [
-        ("speed", lambda a: a < 0, "a speed >= 0"),
-        ("mass_flow", lambda a: a < 0, "a flow >= 0"),
-        ("pressure_ratio" if m.kind == "compressor" else "expansion_ratio", lambda a: a <= 0,
-         "a ratio > 0"),
-        # efficiency 0 is the gas-turbine-map convention for no-work padding points at ratio <= 1
+        ("speed", lambda a: a <= 0,
+         "a speed > 0 (a speed line needs a turning rotor; a 0 or negative speed line is not a map line)"),
+        ("mass_flow", lambda a: a <= 0, "a flow > 0 (every map point has through-flow)"),
+        (ratio_field, *ratio_check),
+        # efficiency 0 is the gas-turbine-map convention for no-work padding points at ratio 1
         # (NPSS fan/LPC maps): accepted there, with a warning; anywhere else it is an error.
         ("efficiency", lambda a: ((a <= 0) & ~((a == 0) & (np.asarray(m.ratio) <= 1.0))) | (a > 1),
-         "an efficiency in (0, 1] (0 only at ratio <= 1)"),
+         "an efficiency in (0, 1] (0 only at ratio 1)"),
         ("vane_position", lambda a: (a < 0) | (a > 1), "a vane position in [0, 1]"),
     ]
     for f, test, expected in checks:
@@ -477,6 +555,8 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
         if bad.size:
             raise MapValidationError(f"value {float(np.asarray(a)[bad[0]])!r} is out of range",
                                      column=cols[f], expected=expected, **where(bad[0]))
+    if m.n_points:
+        _check_scales(m, cols, where)
     if m.n_points == 0:
         raise MapValidationError("the map has no data rows", path=path, expected="at least 2 points")
     for i, n in enumerate(m.line_sizes):

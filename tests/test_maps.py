@@ -91,7 +91,7 @@ def test_turbine_map_vanes():
         ("pressure_ratio", 1, np.nan, "not finite"),
         ("efficiency", 2, 1.2, "efficiency in \\(0, 1\\]"),
         ("efficiency", 2, 0.0, "efficiency in \\(0, 1\\]"),
-        ("mass_flow", 0, -0.1, "a flow >= 0"),
+        ("mass_flow", 0, -0.1, "a flow > 0"),
         ("speed", 3, -80000.0, "speed"),
     ],
 )

@@ -64,12 +64,14 @@ def known_keys(kind: str) -> dict[str, str]:
     return {k.lower(): k for k in keys}
 
 
-def _number(item: MetaItem, key: str, path) -> float:
+def _number(item: MetaItem, key: str, path, decimal: str = ".") -> float:
     unit = _NUMBER_KEYS[key][1]
     try:
-        x = parse_number(item.value, path=path, line=item.line)
-    except MapValidationError:
-        raise MapValidationError(f"metadata '{key}' has value '{item.value}', not a number", path=path,
+        x = parse_number(item.value, path=path, line=item.line, decimal=decimal)
+    except MapValidationError as e:
+        why = (f"has value '{item.value}', not a number" if "not a number" in e.problem or "empty" in e.problem
+               else e.problem)
+        raise MapValidationError(f"metadata '{key}' {why}", path=path,
                                  line=item.line, expected=f"a positive number in {unit}") from None
     if x <= 0:
         raise MapValidationError(f"metadata '{key}' is {item.value}", path=path, line=item.line,
@@ -78,10 +80,11 @@ def _number(item: MetaItem, key: str, path) -> float:
 
 
 def resolve_meta(items: list[MetaItem], *, path=None, kind=None, version_key: str,
-                 foreign_version_keys: dict[str, str] = None) -> tuple[str, dict]:
+                 foreign_version_keys: dict[str, str] = None, decimal: str = ".") -> tuple[str, dict]:
     """Turn the metadata items of a file into ``(kind, MapMeta keyword arguments)``.
 
-    ``kind`` (optional) is the caller's; a file that states another kind is an error.
+    ``kind`` (optional) is the caller's; a file that states another kind is an error. ``decimal`` is
+    the decimal mark of the file's data rows; numeric metadata values must use the same mark.
     ``foreign_version_keys`` maps another format's version key to that format's name (for a hint).
     """
     foreign_version_keys = foreign_version_keys or {}
@@ -146,7 +149,7 @@ def resolve_meta(items: list[MetaItem], *, path=None, kind=None, version_key: st
             if key in ("name", "source"):
                 out[key] = it.value
             else:
-                out[_NUMBER_KEYS[key][0]] = _number(it, key, path)
+                out[_NUMBER_KEYS[key][0]] = _number(it, key, path, decimal)
         elif kind == "compressor" and it.key == SURGE_KEY:
             if surge:
                 raise MapValidationError("second surge line", path=path, line=it.line,

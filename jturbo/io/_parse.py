@@ -6,18 +6,14 @@ row and the column, so the readers themselves only decide *what* to parse.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 
 from jturbo.errors import MapValidationError
+from jturbo.io import _delimited
 from jturbo.io.columns import check_columns
 from jturbo.maps import CompressorMap, MapMeta, TurbineMap, validate_map
-
-#: a plain decimal number (optionally signed, with exponent); no underscores, no hex, no words
-_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
-_NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 
 MAP_CLASSES = {"compressor": CompressorMap, "turbine": TurbineMap}
 
@@ -37,29 +33,48 @@ def read_text(path) -> str:
 
 
 def looks_numeric(text: str) -> bool:
-    return bool(_NUMBER.fullmatch(text) or _NONFINITE.fullmatch(text))
+    """A number with a decimal point or a decimal comma, or nan/inf (tells a header from data)."""
+    return _delimited.looks_numeric(text)
 
 
-def parse_number(text: str, *, path=None, line=None, row=None, column=None) -> float:
-    """``float(text)`` for a plain decimal number; anything else (empty, word, nan, inf) raises."""
-    s = text.strip()
-    if _NUMBER.fullmatch(s):
-        return float(s)
-    if not s:
-        raise MapValidationError("empty cell", path=path, line=line, row=row, column=column,
-                                 expected="a number")
-    if _NONFINITE.fullmatch(s):
-        raise MapValidationError(f"value '{s}' is not finite", path=path, line=line, row=row,
-                                 column=column, expected="a finite number")
-    raise MapValidationError(f"'{s}' is not a number", path=path, line=line, row=row, column=column,
-                             expected="a decimal number such as 0.0435 or 1.2e5")
+def parse_number(text: str, *, path=None, line=None, row=None, column=None, decimal: str = ".") -> float:
+    """The value of a plain decimal number written with ``decimal`` (``"."`` or ``","``).
+
+    Anything else (empty, word, nan, inf, the other decimal mark) raises :class:`MapValidationError`.
+    """
+    value, problem = _delimited.parse_cell(text, decimal)
+    if problem is not None:
+        raise MapValidationError(problem[0], path=path, line=line, row=row, column=column,
+                                 expected=problem[1])
+    return value
 
 
-def parse_table(rows, names, *, path, hint: str = "", row_name: str | None = None) -> np.ndarray:
+def check_decimal_mark(rows, names, separator, *, path) -> str:
+    """The decimal mark of a map file's data ``rows`` (see :func:`jturbo.io._delimited.decimal_mark`).
+
+    A file mixing decimal commas and decimal points raises, naming the line of the first point.
+    """
+    def cells():
+        for line, fields in rows:
+            for j, c in enumerate(fields):
+                yield (line, names[j] if j < len(names) else None), c
+
+    mark, conflict = _delimited.decimal_mark(cells(), separator)
+    if conflict is not None:
+        (line, column), text, (cline, _), ctext = conflict
+        problem, expected = _delimited.mixed_marks_problem(text, ctext, f"on line {cline}")
+        raise MapValidationError(problem, path=path, line=line, column=column, expected=expected)
+    return mark
+
+
+def parse_table(rows, names, *, path, hint: str = "", row_name: str | None = None, decimal: str = ".",
+                more_hint: str = "") -> np.ndarray:
     """``rows`` = [(file line, [cell text, ...]), ...] -> float array (n, len(names)).
 
-    Ragged rows and bad cells raise, naming the line, the data row and the column. Rows that are not
-    map points (e.g. a surge line) pass ``row_name``: errors then say "<row_name> k" instead.
+    Ragged rows (fewer *or more* fields than columns) and bad cells raise, naming the line, the data
+    row and the column; ``hint`` is added to a ragged-row message, ``more_hint`` to a too-many-fields
+    one (e.g. "decimal comma?"). ``decimal`` is the file's decimal mark. Rows that are not map points
+    (e.g. a surge line) pass ``row_name``: errors then say "<row_name> k" instead.
     """
     k = len(names)
     out = np.empty((len(rows), k), dtype=np.float64)
@@ -72,12 +87,13 @@ def parse_table(rows, names, *, path, hint: str = "", row_name: str | None = Non
                 column = names[len(cells)]
                 problem = f"row has {len(cells)} field(s) but there are {k} columns: value missing"
             else:
-                problem = f"row has {len(cells)} fields but there are {k} columns"
+                problem = f"row has {len(cells)} fields but the header has {k} columns" + more_hint
             raise MapValidationError(prefix + problem + hint, path=path, line=line, row=row, column=column,
                                      expected=f"{k} fields: " + ", ".join(names))
         for j, cell in enumerate(cells):
             try:
-                out[r, j] = parse_number(cell, path=path, line=line, row=row, column=names[j])
+                out[r, j] = parse_number(cell, path=path, line=line, row=row, column=names[j],
+                                         decimal=decimal)
             except MapValidationError as e:
                 if not prefix:
                     raise

@@ -14,18 +14,26 @@ Metadata lines come before the header; blank lines are ignored; a ``#`` line aft
 error (it would otherwise be silently separated from the metadata). Column names carry the units
 (see :mod:`jturbo.io.columns`). Numbers are written with ``repr``, so ``read(write(m)) == m`` exactly,
 ``MapMeta`` included (the point order is kept).
+
+Separators and decimal marks (reading; see :mod:`jturbo.io._delimited`). The header line decides the
+separator: ``;`` when it holds a ``;`` and no ``,`` (European spreadsheet exports), else ``,``. In a
+``;`` file numbers may use decimal commas (``50415,7143;0,0435;...``): they are read as numbers, and
+numeric metadata values must then use decimal commas too; a file mixing decimal commas and decimal
+points is an error (thousands separators are never read). A ``,`` file cannot hold decimal commas: a
+row with more fields than the header is an error naming the line, the counts and "decimal comma?".
+The writer always writes ``,`` and decimal points.
 """
 
 from __future__ import annotations
 
 import csv
-import re
 
 import numpy as np
 
 from jturbo.errors import MapValidationError
+from jturbo.io import _delimited
 from jturbo.io._meta import MetaItem, meta_lines, parse_comment, resolve_meta
-from jturbo.io._parse import build_map, fmt, looks_numeric, parse_table, read_text
+from jturbo.io._parse import build_map, check_decimal_mark, fmt, looks_numeric, parse_table, read_text
 from jturbo.io.atomic import atomic_write_text
 from jturbo.io.columns import check_columns, example_header
 from jturbo.maps import validate_map
@@ -33,8 +41,8 @@ from jturbo.maps import validate_map
 VERSION_KEY = "jturbo-map"
 
 
-def _cells(line: str) -> list[str]:
-    return [c.strip() for c in next(csv.reader([line]))]
+def _cells(line: str, separator: str = ",") -> list[str]:
+    return [c.strip() for c in next(csv.reader([line], delimiter=separator))]
 
 
 def parse_canonical(text: str, *, path=None, kind: str | None = None):
@@ -50,6 +58,7 @@ def parse_canonical(text: str, *, path=None, kind: str | None = None):
                                  expected="'# key: value' metadata lines, a CSV header line and data rows")
     items: list[MetaItem] = []
     header = None
+    sep = ","
     rows: list[tuple[int, list[str]]] = []
     for no, raw in enumerate(lines, start=1):
         s = raw.strip()
@@ -65,17 +74,19 @@ def parse_canonical(text: str, *, path=None, kind: str | None = None):
             continue
         if header is None:
             header = (no, s)
+            sep = _delimited.csv_separator(s)
         else:
-            rows.append((no, _cells(s)))
+            rows.append((no, _cells(s, sep)))
+    names = [] if header is None else _cells(header[1], sep)
+    decimal = check_decimal_mark(rows, names, sep, path=path)
     kind, meta_kwargs = resolve_meta(items, path=path, kind=kind, version_key=VERSION_KEY,
-                                     foreign_version_keys={"jturbo-sae": "sae"})
+                                     foreign_version_keys={"jturbo-sae": "sae"}, decimal=decimal)
     if header is None:
         raise MapValidationError("the file has metadata but no CSV header", path=path,
                                  expected="a header line such as " + example_header(kind))
     header_line, header_text = header
-    names = _cells(header_text)
     blank_separated = len(names) == 1 and len(header_text.split()) > 1
-    if all(looks_numeric(c) for c in header_text.replace(",", " ").split()):
+    if all(looks_numeric(c) for c in (header_text.split() if blank_separated else names)):
         hint = ""
         if blank_separated:
             hint = " (fields separated by blanks: is this an SAE text map? use format='sae')"
@@ -92,9 +103,13 @@ def parse_canonical(text: str, *, path=None, kind: str | None = None):
                                  expected="one row per measured point after the header")
     hint = ""
     first = rows[0][1]
-    if len(names) > 1 and len(first) == 1 and len(re.split(r"[;\s]+", first[0])) == len(names):
-        hint = " (fields must be separated by commas)"
-    table = parse_table(rows, names, path=path, hint=hint)
+    if len(names) > 1 and len(first) == 1:
+        other = next((o for o in (";", "\t", ",") if o != sep and o in first[0]), None)
+        if other is not None or len(first[0].split()) > 1:
+            hint = (f" (the header separates fields by {_delimited.SEPARATOR_NAMES[sep]} but this row by "
+                    f"{_delimited.SEPARATOR_NAMES[other]}: fields must be separated as in the header)")
+    table = parse_table(rows, names, path=path, hint=hint, decimal=decimal,
+                        more_hint=_delimited.extra_fields_hint(sep))
     return build_map(kind, names, table, meta_kwargs, path=path, file_lines=[no for no, _ in rows])
 
 

@@ -35,6 +35,12 @@ Rules:
   trailing block; every later data row is a (flow, pressure ratio) pair in the map's flow unit. It is
   kept as the note ``surge_line`` (see :mod:`jturbo.io.surge`), which the writer writes back as this
   block. The inline form ``# surge_line: q1 pr1; q2 pr2`` is read too.
+- Separators and decimal marks (see :mod:`jturbo.io._delimited`). Fields are separated by blanks or
+  tabs only. A data or header line with a ``;``, or with a field holding a ``,`` that is not a number
+  with one decimal comma (e.g. ``24.95,55864,1.2065``), is an error naming the separator and the
+  line (such a file is a CSV: ``format='canonical'``). Numbers may use decimal commas
+  (``50415,7143  0,0435  1,3167``); the mark is decided once per file, numeric metadata must use it
+  too, and a file mixing decimal commas and decimal points is an error.
 - Writing: points are grouped by speed line (lines in order of first appearance, points of a line in
   file order: :func:`sae_point_order`); for maps already grouped, as all measured maps are, the order is
   unchanged and canonical -> SAE -> canonical gives back an equal map, ``MapMeta`` included. Numbers are
@@ -48,8 +54,9 @@ import re
 import numpy as np
 
 from jturbo.errors import MapValidationError
+from jturbo.io import _delimited
 from jturbo.io._meta import COMMENT_KEY, MetaItem, meta_lines, parse_comment, resolve_meta
-from jturbo.io._parse import build_map, fmt, looks_numeric, parse_table, read_text
+from jturbo.io._parse import build_map, check_decimal_mark, fmt, looks_numeric, parse_table, read_text
 from jturbo.io.atomic import atomic_write_text
 from jturbo.io.columns import check_columns, example_header
 from jturbo.io.surge import SURGE_KEY, check_surge_points, format_surge_value, parse_surge_value
@@ -68,6 +75,19 @@ DEFAULT_COLUMNS = {
 
 def _body(s: str) -> str:
     return s[1:].strip()
+
+
+def _check_separator(s: str, fields: list[str], *, path, line):
+    """Blank-separated fields only: a ';' or a comma-joined field is an error naming the separator."""
+    csv_hint = "a map in a CSV file is read with format='canonical' (--format canonical, or a .csv name)"
+    if ";" in s:
+        raise MapValidationError(f"fields separated by ';' ('{s[:60]}')", path=path, line=line,
+                                 expected="fields separated by blanks in an SAE text map; " + csv_hint)
+    joined = next((f for f in fields if "," in f and not _delimited.has_decimal_comma(f)), None)
+    if joined is not None:
+        raise MapValidationError(f"fields separated by commas ('{joined[:60]}')", path=path, line=line,
+                                 expected="fields separated by blanks in an SAE text map (a number may "
+                                          "have one decimal comma); " + csv_hint)
 
 
 def parse_sae(text: str, *, path=None, kind: str | None = None):
@@ -110,11 +130,16 @@ def parse_sae(text: str, *, path=None, kind: str | None = None):
                 if rows or surge_marker is not None:
                     raise MapValidationError("'# columns:' line after the data rows", path=path, line=no,
                                              expected="the '# columns:' line before the first data row")
+                if "," in kv[1] or ";" in kv[1]:
+                    raise MapValidationError("'# columns:' names separated by ',' or ';'", path=path, line=no,
+                                             expected="column names separated by blanks, e.g. "
+                                                      + example_header(kind or "compressor", " "))
                 columns = (no, kv[1].split())
                 continue
             items.append(MetaItem(no, *kv))
             continue
         fields = s.split()
+        _check_separator(s, fields, path=path, line=no)
         if surge_marker is not None:
             surge_rows.append((no, fields))
         elif columns is None and not rows and not any(looks_numeric(f) for f in fields):
@@ -122,9 +147,12 @@ def parse_sae(text: str, *, path=None, kind: str | None = None):
         else:
             rows.append((no, fields))
 
+    names_for_marks = [] if columns is None else columns[1]
+    decimal = check_decimal_mark(rows + surge_rows, names_for_marks, None, path=path)
+
     def metadata(kind):
         return resolve_meta(items, path=path, kind=kind, version_key=VERSION_KEY,
-                            foreign_version_keys={"jturbo-map": "canonical"})
+                            foreign_version_keys={"jturbo-map": "canonical"}, decimal=decimal)
 
     kind, meta_kwargs = metadata(kind)  # the kind decides which columns are valid
     if columns is not None:
@@ -145,10 +173,7 @@ def parse_sae(text: str, *, path=None, kind: str | None = None):
                 f"first data row has {n} field(s) and the file names no columns", path=path, line=first_line,
                 row=1, expected="3 or 4 fields (speed, flow, ratio[, efficiency]) or a '# columns:' line")
         names = list(DEFAULT_COLUMNS[kind][:n])
-    hint = ""
-    if len(names) > 1 and len(rows[0][1]) == 1 and len(rows[0][1][0].split(",")) == len(names):
-        hint = " (fields must be separated by blanks, not commas)"
-    table = parse_table(rows, names, path=path, hint=hint)
+    table = parse_table(rows, names, path=path, decimal=decimal)
 
     if surge_marker is not None:
         if kind != "compressor":
@@ -159,7 +184,7 @@ def parse_sae(text: str, *, path=None, kind: str | None = None):
                                      expected="rows of flow, pressure ratio after the '# surge line' comment")
         _, flow_col = check_columns(names, kind, path=path)
         pts = parse_table(surge_rows, [flow_col, "pressure_ratio"], path=path, row_name="surge-line row",
-                          hint=" (surge-line rows are flow, pressure ratio)")
+                          hint=" (surge-line rows are flow, pressure ratio)", decimal=decimal)
         check_surge_points(pts, path=path, lines=[no for no, _ in surge_rows], flow_column=flow_col)
         items.append(MetaItem(surge_marker, SURGE_KEY, format_surge_value(pts)))
         kind, meta_kwargs = metadata(kind)

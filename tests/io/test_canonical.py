@@ -78,8 +78,9 @@ def test_gt35v_known_metadata(gt35v_path):
 
 def awkward_compressor(**meta):
     rng = np.random.default_rng(7)
-    speed = np.repeat([0.1 + 0.2, 1.0 / 3.0, 2.0 / 3.0], 4)
-    flow = rng.uniform(1e-3, 1e3, speed.size) * np.array([1, 1e-7, 1, 1e5] * 3)
+    # awkward floats (no short decimal form) within the plausibility bounds of jturbo.maps.validate_map
+    speed = 1e5 * np.repeat([0.1 + 0.2, 1.0 / 3.0, 2.0 / 3.0], 4)
+    flow = rng.uniform(1e-3, 1e3, speed.size) * np.array([1, 1e-2, 1, 1e-1] * 3)
     pr = 1.0 + rng.uniform(0.0, 1.0, speed.size)
     eff = rng.uniform(0.3, 0.9, speed.size)
     beta = np.tile([0.0, 5e-324, 0.5, 1.0], 3)  # a subnormal too
@@ -119,7 +120,7 @@ def test_round_trip_turbine_with_vanes_and_optional_meta_absent():
 
 def test_kind_argument_for_a_file_without_kind_line(tmp_path):
     p = tmp_path / "nokind.csv"
-    p.write_text("speed_corr_rpm,mass_flow_corr_kg_s,pressure_ratio\n1,0.1,1.2\n1,0.2,1.1\n")
+    p.write_text("speed_corr_rpm,mass_flow_corr_kg_s,pressure_ratio\n1000,0.1,1.2\n1000,0.2,1.1\n")
     m = read_map(p, kind="compressor")
     assert m.kind == "compressor" and m.n_points == 2 and m.efficiency is None
     with pytest.raises(MapValidationError, match="kind is not stated"):

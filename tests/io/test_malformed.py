@@ -97,7 +97,7 @@ CASES = [
          line=8, column="efficiency"),
     Case("ragged row, too many", csv_with(4, "80000,0.14,1.70,0.72,9"), ("row has 5 fields",
                                                                          "data row 5"), line=10),
-    Case("semicolons", csv_with(0, "50000;0.05;1.30;0.60"), ("row has 1 field(s)", "separated by commas"), line=6,
+    Case("semicolons", csv_with(0, "50000;0.05;1.30;0.60"), ("row has 1 field(s)", "the header separates fields by ','", "this row by ';'"), line=6,
          column="mass_flow_corr_kg_s"),
     Case("non-numeric cell", csv_with(3, "80000,0.09,abc,0.70"), ("'abc' is not a number", "data row 4"),
          line=9, column="pressure_ratio"),
@@ -107,18 +107,18 @@ CASES = [
     Case("inf", csv_with(5, "80000,inf,1.50,0.66"), ("'inf' is not finite",), line=11,
          column="mass_flow_corr_kg_s"),
     # --- values (jturbo.maps.validate_map with file lines) -------------------------------------------
-    Case("pressure ratio zero", csv_with(2, "50000,0.11,0,0.65"), ("out of range", "ratio > 0"), line=8,
+    Case("pressure ratio zero", csv_with(2, "50000,0.11,0,0.65"), ("out of range", "pressure ratio >= 1"), line=8,
          column="pressure_ratio"),
-    Case("pressure ratio negative", csv_with(4, "80000,0.14,-1.7,0.72"), ("-1.7", "ratio > 0"), line=10,
+    Case("pressure ratio negative", csv_with(4, "80000,0.14,-1.7,0.72"), ("-1.7", "pressure ratio >= 1"), line=10,
          column="pressure_ratio"),
     Case("efficiency above 1", csv_with(0, "50000,0.05,1.30,1.2"), ("1.2", "(0, 1]"), line=6,
          column="efficiency"),
     Case("efficiency zero at ratio > 1", csv_with(0, "50000,0.05,1.30,0"), ("(0, 1]",), line=6,
          column="efficiency"),
-    Case("negative flow", csv_with(3, "80000,-0.09,1.90,0.70"), ("flow >= 0",), line=9,
+    Case("negative flow", csv_with(3, "80000,-0.09,1.90,0.70"), ("flow > 0",), line=9,
          column="mass_flow_corr_kg_s"),
     Case("negative speed", csv_with(rows=["-50000,0.05,1.30,0.60", "-50000,0.08,1.28,0.70"]),
-         ("speed >= 0",), line=6, column="speed_corr_rpm"),
+         ("speed > 0",), line=6, column="speed_corr_rpm"),
     Case("single-point speed line", csv_with(rows=GOOD_ROWS + ["99000,0.2,2.0,0.7"]),
          ("only 1 point", "at least 2 points per speed line"), line=12, column="speed_corr_rpm"),
     Case("duplicated point", csv_with(4, GOOD_ROWS[3]), ("duplicates data row 4 (line 9)",), line=10),
@@ -136,8 +136,8 @@ CASES = [
     Case("SAE five fields, no columns", sae_with(rows=["1 2 3 4 5", "1 3 2 4 5"]),
          ("5 field(s)", "'# columns:'"), line=5, name="map.txt"),
     Case("SAE commas", sae_with(meta=SAE_META + "# columns: speed_corr_rpm mass_flow_corr_kg_s pressure_ratio\n",
-                                rows=["1,2,3", "1,3,2"]), ("separated by blanks, not commas",), line=6,
-         name="map.txt", column="mass_flow_corr_kg_s"),
+                                rows=["1,2,3", "1,3,2"]), ("fields separated by commas ('1,2,3')", "format='canonical'"),
+         line=6, name="map.txt"),
     Case("SAE surge block in a turbine map", sae_with(meta="# kind: turbine\n", tail="# surge line\n1 2\n2 3\n"),
          ("surge-line block in a turbine map",), line=7, name="map.txt"),
     Case("SAE surge row with 3 fields", sae_with(tail="# surge line\n0.05 1.3\n0.09 1.9 0.7\n"),
@@ -193,6 +193,7 @@ def test_warnings_are_reported_not_raised(tmp_path):
 
 def test_npss_padding_efficiency_zero_at_ratio_one_is_accepted(tmp_path):
     p = tmp_path / "pad.csv"
-    p.write_text("# kind: compressor\n" + HEAD + "0.5,1.0,1.0,0\n0.5,0.8,1.1,0.7\n")
+    p.write_text("# kind: compressor\n" + HEAD.replace("speed_corr_rpm", "speed_corr_rel")
+                 + "0.5,1.0,1.0,0\n0.5,0.8,1.1,0.7\n")
     m = read_map(p)
     assert m.efficiency[0] == 0.0 and any("padding" in w for w in m.warnings)

@@ -102,7 +102,8 @@ def test_foreign_sae_file_with_positional_columns_and_surge_block(tmp_path):
 
 
 def test_turbine_positional_order_is_speed_flow_ratio_efficiency():
-    text = "# kind: turbine\n100 0.20 1.5 0.70\n100 0.25 2.0 0.72\n120 0.22 1.6 0.71\n120 0.28 2.2 0.73\n"
+    text = ("# kind: turbine\n100000 0.20 1.5 0.70\n100000 0.25 2.0 0.72\n120000 0.22 1.6 0.71\n"
+            "120000 0.28 2.2 0.73\n")
     m = parse_sae(text)
     np.testing.assert_array_equal(m.mass_flow, [0.20, 0.25, 0.22, 0.28])
     np.testing.assert_array_equal(m.expansion_ratio, [1.5, 2.0, 1.6, 2.2])
@@ -124,7 +125,7 @@ def test_word_header_row_three_columns_and_inline_surge_note():
 
 
 def test_with_surge_line_and_exact_floats():
-    m = CompressorMap(speed=[1.0, 1.0, 2.0, 2.0], mass_flow=[0.1, 0.2, 0.2, 0.3],
+    m = CompressorMap(speed=[1e4, 1e4, 2e4, 2e4], mass_flow=[0.1, 0.2, 0.2, 0.3],
                       pressure_ratio=[1.3, 1.2, 1.9, 1.7], meta=MapMeta(kind="compressor", name="s"))
     q, pr = np.array([0.1 + 0.2, 1 / 3]), np.array([1.3, np.pi])
     ms = with_surge_line(m, q, pr)
@@ -136,7 +137,7 @@ def test_with_surge_line_and_exact_floats():
 
 
 def test_sae_writer_refuses_notes_that_would_read_back_as_structure():
-    m = CompressorMap(speed=[1.0, 1.0, 2.0, 2.0], mass_flow=[0.1, 0.2, 0.2, 0.3],
+    m = CompressorMap(speed=[1e4, 1e4, 2e4, 2e4], mass_flow=[0.1, 0.2, 0.2, 0.3],
                       pressure_ratio=[1.3, 1.2, 1.9, 1.7], meta=MapMeta(kind="compressor"))
     for notes, says in [((("columns", "a b c"),), "reserved"),
                         ((("comment", "speed line 3"),), "SAE structure comment"),
