@@ -74,13 +74,56 @@ jax.tree_util.register_dataclass(
 )
 
 
+#: plausible ranges (SI) of engine quantities, checked at the boundary (engine files, geometries):
+#: reciprocating engines from model engines (~10 mm bore, ~30000 rpm) to the largest marine
+#: two-strokes (0.98 m bore, 3.5 m stroke, ~60 rpm); fuels from ammonia/methanol (~19 MJ/kg) to
+#: hydrogen (120 MJ/kg). A value outside is a unit mix-up (bore 86 "m"), not an engine.
+ENGINE_RANGES = {
+    "bore": (0.01, 1.0, "m"),
+    "stroke": (0.01, 3.5, "m"),
+    "conrod_length": (0.02, 10.0, "m"),
+    "compression_ratio": (3.0, 40.0, "-"),
+    "engine_speed": (20.0, 40000.0, "rpm"),
+    "intake_pressure": (1.0e4, 1.0e7, "Pa"),
+    "intake_temperature": (150.0, 1000.0, "K"),
+    "wall_temperature": (200.0, 1500.0, "K"),
+    "initial_gas_temperature": (150.0, 2000.0, "K"),
+    "fuel_lhv": (1.0e7, 1.5e8, "J/kg"),
+    "fuel_mass_per_cycle_per_cylinder": (1.0e-8, 0.5, "kg"),
+}
+#: longest connecting rod, in crank radii (real engines: l / a_c = 3...5)
+MAX_ROD_TO_CRANK = 10.0
+#: unit a metre value may really be in, with the factor to metres (for "looks like mm" hints)
+_LENGTH_UNITS = (("mm", 1e-3), ("cm", 1e-2))
+
+
+def _length_hint(value_m: float, lo: float, hi: float) -> str:
+    for unit, factor in _LENGTH_UNITS:
+        if lo <= value_m * factor <= hi:
+            return f"; looks like {unit} ({value_m:g} {unit} = {value_m * factor:g} m)"
+    return ""
+
+
 def validate_geometry(g: EngineGeometry, *, path=None) -> EngineGeometry:
-    """Check a geometry made of plain numbers: positive sizes, l > a_c, CR > 1."""
+    """Check a geometry made of plain numbers (SI): sizes and CR within :data:`ENGINE_RANGES`,
+    a_c < l <= :data:`MAX_ROD_TO_CRANK` a_c. Lengths that look like mm or cm in metres say so."""
+    fields = (("bore", g.bore_m), ("stroke", g.stroke_m), ("conrod_length", g.conrod_m),
+              ("compression_ratio", g.compression_ratio))
+    for name, value in fields:
+        lo, hi, unit = ENGINE_RANGES[name]
+        v = np.ravel(np.asarray(value, dtype=float))
+        bad = v[~((v >= lo) & (v <= hi))]
+        if bad.size:
+            x = float(bad[0])
+            hint = _length_hint(x, lo, hi) if unit == "m" else ""
+            raise TraceValidationError(f"invalid engine geometry: {name} {x:g} {unit} is outside "
+                                       f"{lo:g}...{hi:g} {unit}{hint}", path=path, column=name,
+                                       expected=f"a {name.replace('_', ' ')} in {lo:g}...{hi:g} {unit}")
+    a_c = np.asarray(g.stroke_m) / 2.0
     checks = (
-        ("bore", g.bore_m > 0, "a positive bore"),
-        ("stroke", g.stroke_m > 0, "a positive stroke"),
-        ("conrod_length", g.conrod_m > g.stroke_m / 2.0, "a connecting rod longer than the crank radius S/2"),
-        ("compression_ratio", g.compression_ratio > 1.0, "a compression ratio above 1"),
+        ("conrod_length", np.asarray(g.conrod_m) > a_c, "a connecting rod longer than the crank radius S/2"),
+        ("conrod_length", np.asarray(g.conrod_m) <= MAX_ROD_TO_CRANK * a_c,
+         f"a connecting rod at most {MAX_ROD_TO_CRANK:g} crank radii S/2 long (engines: 3...5)"),
     )
     for name, ok, expected in checks:
         if not bool(np.all(ok)):

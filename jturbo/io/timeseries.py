@@ -13,6 +13,12 @@ units. Every problem raises :class:`~jturbo.errors.TimeSeriesValidationError` na
 line, the data row and the column: unknown or duplicate channel names, missing required channels, ragged
 rows, cells that are not finite numbers, time that does not strictly increase, and gaps in the sampling
 (a time step larger than ``max_gap_factor`` times the median step).
+
+Separators and decimal marks (see :mod:`jturbo.io._delimited`): the header line decides the separator,
+``;`` when it holds a ``;`` and no ``,``, else ``,``. In a ``;`` file numbers may use decimal commas
+(``0,010;20,0;...``), decided once per file (mixing decimal commas and points is an error). A row with
+more fields than the header is an error; in a ``,`` file it asks "decimal comma?". The writer always
+writes ``,`` and decimal points.
 """
 
 from __future__ import annotations
@@ -23,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from jturbo.errors import TimeSeriesValidationError
+from jturbo.io import _delimited
 from jturbo.timeseries import ACTUATOR_INPUTS, CANONICAL_CHANNELS, TIME, TimeSeries
 
-_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
 _META = re.compile(r"#\s*([A-Za-z_][A-Za-z0-9_ .-]*?)\s*:\s*(.*)$")
 
 #: default limit for a sampling gap, in multiples of the median time step
@@ -57,6 +63,7 @@ def read_timeseries(path, *, required=(), max_gap_factor: float | None = MAX_GAP
     meta: dict[str, str] = {}
     header = None
     header_line = 0
+    sep = ","
     rows: list[tuple[int, list[str]]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
@@ -73,10 +80,11 @@ def read_timeseries(path, *, required=(), max_gap_factor: float | None = MAX_GAP
                 raise _err(f"malformed metadata line {s!r}", path, line=lineno, expected="'# key: value'")
             meta[m.group(1).strip()] = m.group(2).strip()
             continue
-        cells = [c.strip() for c in s.split(",")]
         if header is None:
-            header, header_line = cells, lineno
+            sep = _delimited.csv_separator(s)
+            header, header_line = _delimited.split_fields(s, sep), lineno
             continue
+        cells = _delimited.split_fields(s, sep)
         rows.append((lineno, cells))
 
     if header is None:
@@ -104,14 +112,25 @@ def read_timeseries(path, *, required=(), max_gap_factor: float | None = MAX_GAP
     table = np.empty((len(rows), k))
     for r, (lineno, cells) in enumerate(rows):
         if len(cells) != k:
-            raise _err(f"row has {len(cells)} field(s) but the header has {k}", path, line=lineno, row=r + 1,
-                       expected=f"{k} fields: " + ",".join(header))
+            hint = _delimited.extra_fields_hint(sep) if len(cells) > k else ""
+            raise _err(f"row has {len(cells)} field(s) but the header has {k}{hint}", path, line=lineno,
+                       row=r + 1, expected=f"{k} fields: " + sep.join(header))
+    mark, conflict = _delimited.decimal_mark(
+        (((lineno, header[j]), c) for lineno, cells in rows for j, c in enumerate(cells)), sep)
+    if conflict is not None:
+        (lineno, column), text, (cline, _), ctext = conflict
+        problem, expected = _delimited.mixed_marks_problem(text, ctext, f"on line {cline}")
+        raise _err(problem, path, line=lineno, column=column, expected=expected)
+    for r, (lineno, cells) in enumerate(rows):
         for j, cell in enumerate(cells):
-            if not _NUMBER.fullmatch(cell):
-                what = "empty cell" if not cell else f"'{cell}' is not a finite number"
+            value, problem = _delimited.parse_cell(cell, mark)
+            if problem is not None:
+                what = problem[0] if cell else "empty cell"
+                if "not finite" in what or "is not a number" in what:
+                    what = f"'{cell}' is not a finite number"
                 raise _err(what, path, line=lineno, row=r + 1, column=header[j],
                            expected="a finite decimal number")
-            table[r, j] = float(cell)
+            table[r, j] = value
 
     t = table[:, 0]
     dt = np.diff(t)

@@ -7,13 +7,23 @@ Trace files
       Further columns are ignored. Lines starting with ``#`` are comments.
     * Headerless text: two or three numeric columns (angle, pressure[, cycle]) separated by commas,
       semicolons, tabs or blanks; the units must then be given (``angle_unit=``, ``pressure_unit=``).
+    * Separators and decimal marks (see :mod:`jturbo.io._delimited`): the first line decides the
+      separator (``;`` if it holds one, else ``,``, else a tab, else blanks) and every row must have
+      exactly as many fields as that line - a row with more fields is an error (in a ``,`` file it
+      asks "decimal comma?"), never silently cut. In ``;``-, tab- or blank-separated files numbers may
+      use decimal commas (``-12,5;45,3``), decided once per file; mixing decimal commas and decimal
+      points is an error.
 
 Engine files
-    CSV rows ``quantity,unit,value`` (header ``quantity,unit,value``). Required: ``bore``, ``stroke``,
+    CSV rows ``quantity,unit,value`` (header ``quantity,unit,value``; ``quantity;unit;value`` with
+    ``;`` rows, whose values may use decimal commas; a row with more fields than the header is an
+    error, in a ``,`` file with the question "decimal comma?"). Required: ``bore``, ``stroke``,
     ``conrod_length``, ``compression_ratio``, ``engine_speed``. Known optional quantities fill
     :class:`~jturbo.traces.OperatingPoint`; every other row is kept in ``extras`` (converted to SI where
     the unit is known). Units: m/cm/mm, Pa/kPa/bar/MPa, kg/g/mg, J/kg/kJ/kg/MJ/kg, K/degC, rpm, deg/rad,
-    W/kW, g/kWh, ``-``.
+    W/kW, g/kWh, ``-``, krpm. Values are checked for plausibility in SI
+    (:data:`jturbo.traces.ENGINE_RANGES`): a value outside its range is an error that names the line
+    and, where another unit of the same dimension would fit, says so (``bore,m,86`` "looks like mm").
 
 Every malformed file raises :class:`~jturbo.errors.TraceValidationError` naming the file, the line and
 the column and what was expected.
@@ -21,16 +31,20 @@ the column and what was expected.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 
 from jturbo.errors import TraceValidationError
-from jturbo.traces import EngineGeometry, OperatingPoint, PressureTrace, validate_geometry, validate_trace_arrays
-
-_NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
-_SPLIT = re.compile(r"[,;\t ]+")
+from jturbo.io import _delimited
+from jturbo.traces import (
+    ENGINE_RANGES,
+    EngineGeometry,
+    OperatingPoint,
+    PressureTrace,
+    validate_geometry,
+    validate_trace_arrays,
+)
 
 ANGLE_UNITS = {"deg": 1.0, "rad": 180.0 / np.pi}
 PRESSURE_UNITS = {"pa": 1.0, "kpa": 1e3, "bar": 1e5, "mpa": 1e6}
@@ -46,7 +60,7 @@ UNITS = {
     "j/kg": ("specific_energy", 1.0, 0.0), "kj/kg": ("specific_energy", 1e3, 0.0),
     "mj/kg": ("specific_energy", 1e6, 0.0),
     "k": ("temperature", 1.0, 0.0), "degc": ("temperature", 1.0, 273.15), "c": ("temperature", 1.0, 273.15),
-    "rpm": ("speed", 1.0, 0.0), "1/min": ("speed", 1.0, 0.0),
+    "rpm": ("speed", 1.0, 0.0), "1/min": ("speed", 1.0, 0.0), "krpm": ("speed", 1e3, 0.0),
     "deg": ("angle", 1.0, 0.0), "rad": ("angle", 180.0 / np.pi, 0.0),
     "w": ("power", 1.0, 0.0), "kw": ("power", 1e3, 0.0),
     "g/kwh": ("bsfc", 1.0 / 3.6e9, 0.0), "kg/j": ("bsfc", 1.0, 0.0),
@@ -85,17 +99,27 @@ def _read_text(path) -> str:
                                    line=data[: e.start].count(b"\n") + 1, expected="a UTF-8 text file") from None
 
 
-def _number(cell: str, *, path, line, row, column) -> float:
-    s = cell.strip()
-    if _NUMBER.fullmatch(s):
-        return float(s)
-    if not s:
-        raise TraceValidationError("empty cell", path=path, line=line, row=row, column=column, expected="a number")
-    if s.lower() in ("nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity"):
-        raise TraceValidationError(f"value '{s}' is not finite", path=path, line=line, row=row, column=column,
-                                   expected="a finite number")
-    raise TraceValidationError(f"'{s}' is not a number", path=path, line=line, row=row, column=column,
-                               expected="a decimal number such as 12.5 or 1.2e5")
+def _number(cell: str, *, path, line, row, column, decimal: str = ".") -> float:
+    value, problem = _delimited.parse_cell(cell, decimal)
+    if problem is not None:
+        raise TraceValidationError(problem[0], path=path, line=line, row=row, column=column, expected=problem[1])
+    return value
+
+
+def _decimal(cells, separator, *, path) -> str:
+    """The file's decimal mark; ``cells`` = ``((line, column), text)``; mixing marks raises."""
+    mark, conflict = _delimited.decimal_mark(cells, separator)
+    if conflict is not None:
+        (line, column), text, (cline, _), ctext = conflict
+        problem, expected = _delimited.mixed_marks_problem(text, ctext, f"on line {cline}")
+        raise TraceValidationError(problem, path=path, line=line, column=column, expected=expected)
+    return mark
+
+
+def _too_many(n, k, separator, *, path, line, row, head="the header"):
+    return TraceValidationError(f"row has {n} fields but {head} has {k}"
+                                + _delimited.extra_fields_hint(separator), path=path, line=line, row=row,
+                                expected=f"{k} fields per row")
 
 
 def _lines(text: str):
@@ -132,8 +156,9 @@ def parse_trace(text: str, *, path=None, angle_unit: str | None = None, pressure
     if not lines:
         raise TraceValidationError("the file holds no data", path=path, expected="crank angle and pressure columns")
     first_line, first = lines[0]
-    head = [c.strip() for c in _SPLIT.split(first) if c.strip()]
-    has_header = not all(_NUMBER.fullmatch(c) for c in head)
+    sep = _delimited.text_separator(first)
+    head = _delimited.split_fields(first, sep)
+    has_header = not all(_delimited.looks_numeric(c) for c in head)
     if has_header:
         cols = [c.lower() for c in head]
         a_idx = next((j for j, c in enumerate(cols) if _unit_of(c, _ANGLE_PREFIXES, ANGLE_UNITS)), None)
@@ -173,15 +198,19 @@ def parse_trace(text: str, *, path=None, angle_unit: str | None = None, pressure
     k = len(names)
     wanted = [a_idx, p_idx] + ([c_idx] if c_idx is not None else [])
     out = np.empty((len(data_lines), len(wanted)))
-    for r, (ln, s) in enumerate(data_lines):
-        cells = [c for c in _SPLIT.split(s) if c != ""] if not ("," in s or ";" in s) else \
-            [c.strip() for c in re.split(r"[,;]", s)]
+    split = [(ln, _delimited.split_fields(s, sep)) for ln, s in data_lines]
+    for r, (ln, cells) in enumerate(split):
         if len(cells) < k:
             raise TraceValidationError(
                 f"row has {len(cells)} field(s); column '{names[len(cells)]}' is missing", path=path, line=ln,
                 row=r + 1, column=names[len(cells)], expected=f"{k} fields: " + ", ".join(names))
+        if len(cells) > k:
+            raise _too_many(len(cells), k, sep, path=path, line=ln, row=r + 1,
+                            head="the header" if has_header else "the first row")
+    decimal = _decimal((((ln, names[j]), cells[j]) for ln, cells in split for j in wanted), sep, path=path)
+    for r, (ln, cells) in enumerate(split):
         for j, idx in enumerate(wanted):
-            out[r, j] = _number(cells[idx], path=path, line=ln, row=r + 1, column=names[idx])
+            out[r, j] = _number(cells[idx], path=path, line=ln, row=r + 1, column=names[idx], decimal=decimal)
     theta = out[:, 0] * ANGLE_UNITS[a_unit]
     p = out[:, 1] * PRESSURE_UNITS[p_unit]
     cyc = out[:, 2] if c_idx is not None else None
@@ -222,12 +251,36 @@ def _to_si(value: float, unit: str, quantity: str, *, path, line):
     return value * factor + offset, _SI_NAME.get(dim, unit)
 
 
+#: how a unit key of :data:`UNITS` is written in messages
+_DISPLAY = {"pa": "Pa", "kpa": "kPa", "mpa": "MPa", "j/kg": "J/kg", "kj/kg": "kJ/kg", "mj/kg": "MJ/kg",
+            "k": "K", "degc": "degC", "c": "degC", "w": "W", "kw": "kW", "g/kwh": "g/kWh"}
+
 _SI_NAME = {"length": "m", "pressure": "Pa", "mass": "kg", "specific_energy": "J/kg", "temperature": "K",
             "speed": "rpm", "angle": "deg", "power": "W", "bsfc": "kg/J", "dimensionless": "-"}
 
 
 def _expected_units(dim: str) -> str:
     return "one of " + ", ".join(u for u, (d, _, _) in UNITS.items() if d == dim and u)
+
+
+def _check_range(q: str, v_si: float, unit: str, *, path, line):
+    """A known quantity outside :data:`ENGINE_RANGES` raises, naming a unit that would fit if there is one."""
+    lo, hi, si = ENGINE_RANGES[q]
+    if lo <= v_si <= hi:
+        return
+    u = unit.strip().lower().replace(" ", "")
+    dim, factor, offset = UNITS[u]
+    given = (v_si - offset) / factor
+    fits = [alt for alt, (d, f, o) in UNITS.items()
+            if d == dim and alt and alt != u and (f, o) != (factor, offset) and lo <= given * f + o <= hi]
+    mid = np.sqrt(lo * hi)  # the unit that puts the value nearest the middle of the range (log scale)
+    fits.sort(key=lambda alt: abs(np.log((given * UNITS[alt][1] + UNITS[alt][2]) / mid)))
+    hint = f"; looks like {_DISPLAY.get(fits[0], fits[0])}, not {unit}" if fits else ""
+    si_text = "" if (factor, offset) == (1.0, 0.0) else f" = {v_si:.6g} {si}"
+    raise TraceValidationError(f"'{q}' is {given:g} {unit}{si_text}, outside the plausible range "
+                               f"{lo:g}...{hi:g} {si}{hint}", path=path, line=line, column="value",
+                               expected=f"'{q}' of an engine within {lo:g}...{hi:g} {si}, in the unit the "
+                                        "'unit' column states")
 
 
 def parse_engine(text: str, *, path=None) -> tuple[EngineGeometry, OperatingPoint]:
@@ -238,19 +291,27 @@ def parse_engine(text: str, *, path=None) -> tuple[EngineGeometry, OperatingPoin
         raise TraceValidationError("the engine file holds no data", path=path,
                                    expected="a header 'quantity,unit,value' and one row per quantity")
     head_line, head = lines[0]
-    cols = [c.strip().lower() for c in head.split(",")]
+    sep = _delimited.csv_separator(head)
+    cols = [c.lower() for c in _delimited.split_fields(head, sep)]
     if cols[:3] != ["quantity", "unit", "value"]:
         raise TraceValidationError(f"header is '{head}'", path=path, line=head_line,
-                                   expected="the header 'quantity,unit,value'")
-    values: dict[str, float] = {}
-    extras = []
-    seen: dict[str, int] = {}
+                                   expected="the header 'quantity,unit,value' (or 'quantity;unit;value')")
+    rows = []
     for ln, s in lines[1:]:
-        cells = [c.strip() for c in s.split(",")]
+        cells = _delimited.split_fields(s, sep)
         if len(cells) < 3:
             raise TraceValidationError(f"row has {len(cells)} field(s)", path=path, line=ln,
                                        column="unit" if len(cells) == 1 else "value",
                                        expected="3 fields: quantity, unit, value")
+        if len(cells) > len(cols):
+            raise _too_many(len(cells), len(cols), sep, path=path, line=ln, row=None)
+        rows.append((ln, cells))
+    decimal = _decimal((((ln, "value"), cells[2]) for ln, cells in rows), sep, path=path)
+    values: dict[str, float] = {}
+    extras = []
+    seen: dict[str, int] = {}
+    units: dict[str, str] = {}
+    for ln, cells in rows:
         q, unit, raw = cells[0], cells[1], cells[2]
         if not q:
             raise TraceValidationError("empty quantity name", path=path, line=ln, column="quantity",
@@ -259,7 +320,8 @@ def parse_engine(text: str, *, path=None) -> tuple[EngineGeometry, OperatingPoin
             raise TraceValidationError(f"quantity '{q}' given twice (first on line {seen[q]})", path=path,
                                        line=ln, column="quantity", expected="each quantity once")
         seen[q] = ln
-        v = _number(raw, path=path, line=ln, row=None, column="value")
+        units[q] = unit
+        v = _number(raw, path=path, line=ln, row=None, column="value", decimal=decimal)
         v_si, unit_si = _to_si(v, unit, q, path=path, line=ln)
         if q in KNOWN_QUANTITIES:
             values[KNOWN_QUANTITIES[q][1]] = v_si
@@ -276,6 +338,10 @@ def parse_engine(text: str, *, path=None) -> tuple[EngineGeometry, OperatingPoin
         if f in values and not values[f] > 0:
             raise TraceValidationError(f"'{q}' must be positive, got {values[f]}", path=path, line=seen[q],
                                        column="value", expected="a positive value")
+    for q in ENGINE_RANGES:
+        f = KNOWN_QUANTITIES[q][1]
+        if f in values:
+            _check_range(q, values[f], units[q], path=path, line=seen[q])
     geom = EngineGeometry(*(float(values[f]) for f in _GEOMETRY_FIELDS))
     validate_geometry(geom, path=path)
     op_fields = {f: values[f] for f in values if f not in _GEOMETRY_FIELDS}
