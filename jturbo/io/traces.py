@@ -211,8 +211,9 @@ def parse_trace(text: str, *, path=None, angle_unit: str | None = None, pressure
     for r, (ln, cells) in enumerate(split):
         for j, idx in enumerate(wanted):
             out[r, j] = _number(cells[idx], path=path, line=ln, row=r + 1, column=names[idx], decimal=decimal)
-    theta = out[:, 0] * ANGLE_UNITS[a_unit]
-    p = out[:, 1] * PRESSURE_UNITS[p_unit]
+    with np.errstate(over="ignore"):  # a huge value becomes inf, which validation names by its row
+        theta = out[:, 0] * ANGLE_UNITS[a_unit]
+        p = out[:, 1] * PRESSURE_UNITS[p_unit]
     cyc = out[:, 2] if c_idx is not None else None
     first_data_line = data_lines[0][0]
     # validation errors name file lines: only exact when there are no comment lines inside the data
