@@ -65,8 +65,9 @@ MUTATIONS = ["none", "drop_field", "extra_field", "swap_separator", "decimal_com
 #: mutations after which a correct reader must refuse the file
 MUST_FAIL = {"drop_field", "extra_field", "swap_separator", "bad_cell", "unit_header", "krpm",
              "percent_efficiency"}
+#: JTURBO_FUZZ_EXAMPLES=N runs N random (not derandomized) examples per test, for a longer search
 SETTINGS = settings(max_examples=int(os.environ.get("JTURBO_FUZZ_EXAMPLES", "150")), deadline=None,
-                    derandomize="JTURBO_FUZZ_EXAMPLES" not in os.environ)
+                    database=None, derandomize="JTURBO_FUZZ_EXAMPLES" not in os.environ)
 
 
 def num(x: float, style: str, decimal: str) -> str:
