@@ -509,13 +509,14 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
     """Check a map's values; raise :class:`MapValidationError` on errors, return warnings.
 
     ``file_lines[i]`` (optional) is the file line number of point ``i``, so that errors from a reader
-    name the line. Errors: NaN/inf; speed or flow <= 0; a compressor pressure ratio < 1 (1 is the
-    no-work point of gas-turbine maps) or a turbine expansion ratio <= 1; efficiency outside (0, 1]
+    name the line. Errors: NaN/inf; speed or flow <= 0; a compressor pressure ratio <= 0, or no
+    compressor point above 1 (not a compressor map), or a turbine expansion ratio <= 1; efficiency outside (0, 1]
     (0 only at ratio 1); vane position outside [0, 1]; implausible scales (:func:`_check_scales`:
     speed units, speeds or flows below :data:`MIN_FRACTION_OF_MAP` of the map's largest, flows below
     :data:`MIN_MASS_FLOW_KG_S` / :data:`MIN_FLOW_AS_GIVEN`); a speed line with fewer than 2 points;
     duplicated points.
-    Warnings: reference conditions absent, efficiency >= 0.95, a compressor speed line whose pressure
+    Warnings: reference conditions absent, efficiency >= 0.95, compressor points with pressure ratio
+    < 1 (physical in the windmilling region of gas-turbine maps, rare elsewhere), a compressor speed line whose pressure
     ratio rises with flow somewhere (a positive-slope segment, usually the surge side).
     """
 
@@ -531,9 +532,9 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
                                      expected="a finite number", **where(bad[0]))
     ratio_field = "pressure_ratio" if m.kind == "compressor" else "expansion_ratio"
     if m.kind == "compressor":
-        ratio_check = (lambda a: a < 1.0,
-                       "a pressure ratio >= 1 (a compressor raises the pressure; 1 only at the no-work "
-                       "points of gas-turbine maps)")
+        # below 1 is physical at the high-flow end of low-speed lines of gas-turbine maps (the stage
+        # throttles: windmilling), so it is a warning there; a map with no point above 1 is an error below
+        ratio_check = (lambda a: a <= 0.0, "a pressure ratio p_out/p_in > 0")
     else:
         ratio_check = (lambda a: a <= 1.0, "an expansion ratio p_in/p_out > 1 (a turbine expands the gas)")
     checks = [
@@ -555,6 +556,11 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
         if bad.size:
             raise MapValidationError(f"value {float(np.asarray(a)[bad[0]])!r} is out of range",
                                      column=cols[f], expected=expected, **where(bad[0]))
+    if m.n_points and m.kind == "compressor" and not np.any(np.asarray(m.ratio) > 1.0):
+        raise MapValidationError(
+            "no point has a pressure ratio above 1: this is not a compressor map (a turbine map? an "
+            "expansion ratio, or a pressure difference, in the pressure-ratio column?)",
+            column=cols[ratio_field], expected="compressor pressure ratios p_out/p_in > 1", **where(0))
     if m.n_points:
         _check_scales(m, cols, where)
     if m.n_points == 0:
@@ -589,6 +595,10 @@ def validate_map(m: AbstractMap, *, path: str | None = None, file_lines=None) ->
             warns.append(f"{zero.size} padding point(s) with efficiency 0 at ratio <= 1 (first at data "
                          f"row {zero[0] + 1}); efficiency fits ignore them")
     if m.kind == "compressor":
+        below = np.flatnonzero(np.asarray(m.ratio) < 1.0)
+        if below.size:
+            warns.append(f"{below.size} point(s) with pressure ratio < 1 (first at data row {below[0] + 1}): "
+                         "the stage throttles the flow there (the windmilling region of gas-turbine maps)")
         rising = []
         for i in range(m.n_lines):
             idx = m.line_points(i)

@@ -108,9 +108,9 @@ CASES = [
     Case("inf", csv_with(5, "80000,inf,1.50,0.66"), ("'inf' is not finite",), line=11,
          column="mass_flow_corr_kg_s"),
     # --- values (jturbo.maps.validate_map with file lines) -------------------------------------------
-    Case("pressure ratio zero", csv_with(2, "50000,0.11,0,0.65"), ("out of range", "pressure ratio >= 1"), line=8,
+    Case("pressure ratio zero", csv_with(2, "50000,0.11,0,0.65"), ("out of range", "pressure ratio p_out/p_in > 0"), line=8,
          column="pressure_ratio"),
-    Case("pressure ratio negative", csv_with(4, "80000,0.14,-1.7,0.72"), ("-1.7", "pressure ratio >= 1"), line=10,
+    Case("pressure ratio negative", csv_with(4, "80000,0.14,-1.7,0.72"), ("-1.7", "pressure ratio p_out/p_in > 0"), line=10,
          column="pressure_ratio"),
     Case("efficiency above 1", csv_with(0, "50000,0.05,1.30,1.2"), ("1.2", "(0, 1]"), line=6,
          column="efficiency"),

@@ -173,12 +173,21 @@ def test_krpm_in_an_rpm_column_and_rpm_in_a_relative_column_are_errors():
         parse_canonical(table_text(head=rel), path="x.csv")
 
 
-def test_compressor_pressure_ratio_below_one_and_turbine_expansion_ratio_one_are_errors():
+def test_compressor_pressure_ratio_checks_and_turbine_expansion_ratio_one_is_an_error():
     low = POINTS.copy()
-    low[2, 2] = 0.98
+    low[2, 2] = 0.98  # physical (a throttling stage, gas-turbine maps' windmilling region): a warning
+    m = parse_canonical(table_text(low), path="x.csv")
+    assert any("1 point(s) with pressure ratio < 1 (first at data row 3)" in w for w in m.warnings)
+    neg = POINTS.copy()
+    neg[2, 2] = -1.2
     with pytest.raises(MapValidationError, match=r"x.csv, line 6, data row 3, column 'pressure_ratio': value "
-                                                 r"0.98 is out of range \(expected a pressure ratio >= 1"):
-        parse_canonical(table_text(low), path="x.csv")
+                                                 r"-1.2 is out of range \(expected a pressure ratio p_out/p_in > 0"):
+        parse_canonical(table_text(neg), path="x.csv")
+    none_above = POINTS.copy()
+    none_above[:, 2] = np.linspace(0.5, 0.95, len(none_above))
+    with pytest.raises(MapValidationError, match=r"no point has a pressure ratio above 1: this is not a "
+                                                 r"compressor map"):
+        parse_canonical(table_text(none_above), path="x.csv")
     turbine = ("# kind: turbine\nspeed_corr_rpm,expansion_ratio,mass_flow_corr_kg_s\n"
                "50000,1.5,0.05\n50000,1.0,0.04\n80000,1.5,0.06\n80000,2.0,0.07\n")
     with pytest.raises(MapValidationError, match=r"line 4, data row 2, column 'expansion_ratio'.*> 1"):
