@@ -199,13 +199,15 @@ def run(args) -> int:
         d["out"] = str(out)
         print(json.dumps(d))
     else:
-        from jturbo.lab.compare import short_ranking
+        from jturbo.lab.compare import ranking_notes, short_ranking
         from jturbo.lab.report import markdown_table
 
         print(f"ranking on {m.meta.name or path} ({m.n_lines} speed lines, {m.n_points} points; "
               "score = mean RMS orthogonal distance [% of map extent] over the extrapolation protocols; "
               "err = RMS pressure-ratio (or flow) error [%], eff = RMS efficiency error [points]):")
         print(markdown_table(short_ranking(c), 2), end="")
+        for line in ranking_notes(c):
+            print(line)
         print(f"wrote {out} ({time.perf_counter() - t0:.1f} s; compilation cache: {cache or 'off'})")
     return 0
 

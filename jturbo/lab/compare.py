@@ -31,6 +31,15 @@ prediction that is NaN/inf on a judged point gives rows with ``status == "failed
 the sanity check ``grid_finite``. A protocol the map is too small for gives ``status ==
 "not_applicable"`` rows with the reason, as does an output the family has no model for.
 
+Degenerate results. A prediction that is not a usable extrapolation — out of physical bounds, at a
+singularity (pole) of the model inside the judged range, a Model I line that folds back, or an RMS error
+above :data:`jturbo.lab.judge.DEGENERATE_RMS_PCT` (100 %) — gives rows with ``status == "degenerate"``
+and the reasons in ``message`` (the checks and their thresholds: :mod:`jturbo.lab.judge`, "degeneracy");
+its numbers stay in the table. A physics-grid check that fails because the prediction leaves physical
+bounds or folds (:data:`jturbo.lab.sanity.DEGENERACY_CHECKS`) has sanity status ``degenerate``
+(:func:`sanity_status`). Degenerate results are never ``ok`` in the tables, the ranking, the report or
+the JSON.
+
 Sanity scores. The numeric checks of spec 08 §8.3 come from :mod:`jturbo.lab.sanity` when that module
 provides them (``sanity_scores``); the lab adds its own ``grid_finite`` (count of non-finite
 predictions of pressure ratio/flow/efficiency on the physics grid; passed when 0) where that module
@@ -38,10 +47,13 @@ gives no rows (turbine maps) or raised. A failed ``non_finite``/``grid_finite`` 
 the family (listed in :attr:`Comparison.failures`, ranked last); a sanity function that raised gets a
 failed ``sanity`` row with its message, and the lab's ``grid_finite`` is computed instead.
 
-Ranking (:meth:`Comparison.ranking`): families whose fits or predictions failed come last; the others
-are ordered by the mean, over the extrapolation protocols (``drop_lowest``, ``drop_two_lowest``,
-``drop_highest``, ``loso``) that apply, of the RMS orthogonal distance — the one error measure that is
-fair to Model I and Model II families alike (spec 08 §8.2); ties by the in-map RMS orthogonal distance.
+Ranking (:meth:`Comparison.ranking`, :func:`ranking_table`): ``ok`` families first, then ``degenerate``
+ones, then ``FAILED`` ones (fits or predictions failed), each group ordered by the mean, over the
+extrapolation protocols (``drop_lowest``, ``drop_two_lowest``, ``drop_highest``, ``loso``) that apply,
+of the RMS orthogonal distance — the one error measure that is fair to Model I and Model II families
+alike (spec 08 §8.2); ties by the in-map RMS orthogonal distance; families that do not apply
+(``not_applicable``, e.g. without the requested direction) last and without a rank. The ranking is in
+``to_json_dict()["ranking"]`` too.
 """
 
 from __future__ import annotations
@@ -64,10 +76,12 @@ from jturbo.maps import AbstractMap
 METRIC_KEYS = ("family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n")
 METRIC_COLUMNS = METRIC_KEYS + ("status", "message", "converged", "n_fits")
 SANITY_KEYS = ("family", "check", "value", "passed")
-SANITY_COLUMNS = SANITY_KEYS + ("message",)
+SANITY_COLUMNS = SANITY_KEYS + ("status", "message")
 RESIDUAL_COLUMNS = ("family", "protocol", "fold", "point", "line", "speed", "flow", "ratio", "output", "error")
 EXTRAPOLATION_PROTOCOLS = ("drop_lowest", "drop_two_lowest", "drop_highest", "loso")
-STATUSES = ("ok", "failed", "not_applicable")
+STATUSES = ("ok", "degenerate", "failed", "not_applicable")
+#: statuses of a sanity row (see the module docstring)
+SANITY_STATUSES = ("ok", "violated", "degenerate", "failed", "not_applicable")
 DIRECTIONS = ("auto", "I", "II")
 
 
@@ -243,8 +257,9 @@ class Comparison:
         return ranking_table(self)
 
     def to_json_dict(self) -> dict:
-        """``{"metrics": [...], "sanity": [...], "protocols": [...], "failures": [...], "map": {...}}``;
-        non-finite numbers become ``None`` (JSON ``null``)."""
+        """``{"metrics": [...], "sanity": [...], "protocols": [...], "failures": [...], "ranking": [...],
+        "map": {...}}`` (``ranking``: :func:`ranking_records`); non-finite numbers become ``None`` (JSON
+        ``null``)."""
 
         def clean(v):
             if isinstance(v, (bool, np.bool_)):
@@ -265,6 +280,7 @@ class Comparison:
             "sanity": records(self.sanity, SANITY_COLUMNS),
             "protocols": [p.record() for p in self.plans.values()],
             "failures": self.failures,
+            "ranking": ranking_records(self),
             "map": {"name": self.map.meta.name, "source": self.map.meta.source, "kind": self.map.kind,
                     "n_points": self.map.n_points, "n_speed_lines": self.map.n_lines},
         }
@@ -358,6 +374,12 @@ def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Spli
 
 
 # ---- judging -------------------------------------------------------------------------------------
+def degenerate_message(reasons: list[str], keep: int = 3) -> str:
+    """``"degenerate: r1; r2; r3 (+ n more)"``: the message of a degenerate row."""
+    more = f" (+ {len(reasons) - keep} more)" if len(reasons) > keep else ""
+    return "degenerate: " + "; ".join(reasons[:keep]) + more
+
+
 def _row(family, protocol, output, status, message="", stats=None, converged=None, n_fits=0) -> dict:
     stats = stats or {"mean_pct": np.nan, "std_pct": np.nan, "rms_pct": np.nan, "max_pct": np.nan, "n": 0}
     return {"family": family, "protocol": protocol, "output": output, **stats, "status": status,
@@ -393,6 +415,7 @@ def _judge_protocol(run: FamilyRun, m: AbstractMap, protocol: str, plan: Plan, n
         return
     per_output: dict[str, list] = {o: [] for o in outputs}
     errors_of: dict[str, str] = {}
+    degenerate_of: dict[str, list[str]] = {}
     for k, ff in enumerate(folds):
         key = id(ff.fit)
         if key not in cache:
@@ -405,12 +428,17 @@ def _judge_protocol(run: FamilyRun, m: AbstractMap, protocol: str, plan: Plan, n
             errors_of.setdefault("*", f"{ff.split.label}: prediction raised {_message(errs)}")
             continue
         idx = ff.split.judge_index
+        try:
+            deg = judge.degeneracy_checks(ff.fit, m, idx, errs)
+        except Exception as e:  # never silently "ok": a prediction the checks cannot evaluate is suspect
+            deg = {o: [f"{ff.split.label}: the degeneracy checks raised {_message(e)}"] for o in errs}
         for o in outputs:
             if o not in errs:
                 continue
             e, valid = errs[o]
             sel = idx[valid[idx]]
             per_output[o].append((k, sel, e[sel]))
+            degenerate_of.setdefault(o, []).extend(deg.get(o, []))
     speed, flow, ratio, line = (np.asarray(a) for a in (m.speed, m.flow, m.ratio, m.line))
     for o, reason in outputs.items():
         if reason:
@@ -442,12 +470,46 @@ def _judge_protocol(run: FamilyRun, m: AbstractMap, protocol: str, plan: Plan, n
             rows.append(_row(run.name, protocol, o, "failed", msg, judge.summarize(e[~nonfinite]) | {"n": int(e.size)},
                              converged, len(folds)))
             continue
-        rows.append(_row(run.name, protocol, o, "ok", "", judge.summarize(e), converged, len(folds)))
+        stats = judge.summarize(e)
+        reasons = list(dict.fromkeys(degenerate_of.get(o, [])))
+        if o != "efficiency" and stats["rms_pct"] > judge.DEGENERATE_RMS_PCT:
+            unit = "% of the map extent" if o == "orthogonal_distance" else "%"
+            reasons.insert(0, f"error: RMS {stats['rms_pct']:.3g} {unit} > {judge.DEGENERATE_RMS_PCT:g} % "
+                              "(degeneracy threshold)")
+        if reasons:
+            rows.append(_row(run.name, protocol, o, "degenerate", degenerate_message(reasons), stats, converged,
+                             len(folds)))
+            continue
+        rows.append(_row(run.name, protocol, o, "ok", "", stats, converged, len(folds)))
 
 
 #: sanity checks whose failure means a failed fit or non-finite output: reported as failures of the
 #: family (a sanity function that raised is reported in its own row, with the lab's ``grid_finite``)
 LOUD_CHECKS = ("fit", "non_finite", "grid_finite")
+
+
+def degeneracy_checks() -> tuple[str, ...]:
+    """Sanity checks whose failure means a degenerate prediction (out of bounds, a fold), from
+    :data:`jturbo.lab.sanity.DEGENERACY_CHECKS` (empty when that module is missing)."""
+    try:
+        from jturbo.lab.sanity import DEGENERACY_CHECKS
+    except ImportError:
+        return ()
+    return tuple(DEGENERACY_CHECKS)
+
+
+def sanity_status(check: str, passed: bool | None) -> str:
+    """The status of a sanity row: ``ok`` (passed), ``not_applicable`` (``passed`` None), ``failed`` (the
+    fit failed, a NaN/inf on the grid or the checks raised: :data:`LOUD_CHECKS` and ``sanity``),
+    ``degenerate`` (a failed :func:`degeneracy_checks` check: the prediction left physical bounds or folds)
+    or ``violated`` (any other physics check failed, e.g. crossing speed lines)."""
+    if passed is None:
+        return "not_applicable"
+    if passed:
+        return "ok"
+    if check in LOUD_CHECKS or check == "sanity":
+        return "failed"
+    return "degenerate" if check in degeneracy_checks() else "violated"
 
 
 def _sanity(run: FamilyRun, m: AbstractMap, plan: Plan | None, sanity_fn, grids: dict) -> list[dict]:
@@ -456,8 +518,9 @@ def _sanity(run: FamilyRun, m: AbstractMap, plan: Plan | None, sanity_fn, grids:
 
     def row(check, value, passed, message=""):
         v = np.nan if value is None else float(value)
-        return {"family": run.name, "check": check, "value": v,
-                "passed": None if passed is None else bool(passed), "message": message}
+        passed = None if passed is None else bool(passed)
+        return {"family": run.name, "check": check, "value": v, "passed": passed,
+                "status": sanity_status(check, passed), "message": message}
 
     if plan is None:
         return []
@@ -608,23 +671,64 @@ def primary_output(kind: str) -> str:
     return "orthogonal_distance"
 
 
+#: ranking statuses, best first (see :func:`ranking_table`)
+RANKING_STATUSES = ("ok", "degenerate", "FAILED", "not_applicable")
+
+
+def family_status(c: Comparison, fam: str) -> tuple[str, str]:
+    """(ranking status, reason) of one family (see :func:`ranking_table`)."""
+    run = c.runs[fam]
+    fails = [f for f in c.failures if f["family"] == fam]
+    if fails:
+        f = fails[0]
+        more = f" (+ {len(fails) - 1} more)" if len(fails) > 1 else ""
+        return "FAILED", f"{f['protocol']} / {f['what']}: {f['message']}{more}"
+    mt = c.metrics[c.metrics.family == fam]
+    if run.error is not None and run.direction is None and run.family is not None:
+        return "not_applicable", run.error
+    if len(mt) and (mt.status == "not_applicable").all() and len(c.sanity[(c.sanity.family == fam)
+                                                                           & (c.sanity.status != "not_applicable")]) == 0:
+        return "not_applicable", str(mt.message.iloc[0])
+    parts = []
+    deg = mt[mt.status == "degenerate"]
+    for p in dict.fromkeys(deg.protocol):
+        parts.append(f"{p}: {', '.join(deg[deg.protocol == p].output)}")
+    sn = c.sanity
+    ds = sn[(sn.family == fam) & (sn.status == "degenerate")] if "status" in sn.columns else sn.iloc[0:0]
+    if len(ds):
+        parts.append(f"physics: {', '.join(ds.check)}")
+    if parts:
+        return "degenerate", "; ".join(parts) + " (the messages in metrics.csv / sanity.csv say why)"
+    return "ok", ""
+
+
 def ranking_table(c: Comparison) -> pd.DataFrame:
     """One row per family, best first: ``rank, family, status, score, in_map dist``, then per point
     protocol ``<protocol> err`` (RMS of the pressure-ratio error [%] for Model II fits, of the flow error
-    for Model I fits and turbines) and ``<protocol> eff`` (RMS efficiency error [points]), and
-    ``sanity`` (checks passed / run)."""
+    for Model I fits and turbines) and ``<protocol> eff`` (RMS efficiency error [points]), ``sanity``
+    (checks passed / run) and ``reason`` (why the status is not ``ok``).
+
+    Status and order: ``ok`` families first, then ``degenerate`` ones (some protocol result — a metrics
+    row or a physics-grid sanity check — is degenerate: out of bounds, a singularity or fold, or an
+    error above :data:`jturbo.lab.judge.DEGENERATE_RMS_PCT`), then ``FAILED`` ones (a fit raised, or a
+    NaN/inf prediction), each group ordered by ``score`` (families without a score after those with one,
+    ties by the in-map distance); last, without a rank number (``rank`` None), the ``not_applicable``
+    families (e.g. a Model II-only family under ``direction="I"``: never fitted). ``score`` is the mean
+    over the extrapolation protocols of the RMS orthogonal distance of the ``ok`` and ``degenerate``
+    results (a degenerate result's number is finite; it stays in the score instead of being dropped,
+    which would let a family look better by failing), ``<protocol> err``/``eff`` likewise."""
     mt, sn = c.metrics, c.sanity
     rows = []
     for fam in c.families:
-        mf = mt[(mt.family == fam) & (mt.status == "ok")]
-        failed = any(f["family"] == fam for f in c.failures)
+        status, reason = family_status(c, fam)
+        mf = mt[(mt.family == fam) & mt.status.isin(["ok", "degenerate"])]
         run = c.runs[fam]
         err_out = "mass_flow" if (c.map.kind == "turbine" or run.direction == "I") else "pressure_ratio"
         od = mf[mf.output == primary_output(c.map.kind)]
         extra = od[od.protocol.isin(EXTRAPOLATION_PROTOCOLS)]
         score = float(extra.rms_pct.mean()) if len(extra) else np.nan
         in_map = od[od.protocol == "in_map"].rms_pct
-        row = {"family": fam, "status": "FAILED" if failed else "ok", "score": score,
+        row = {"family": fam, "status": status, "score": score,
                "in_map dist": float(in_map.iloc[0]) if len(in_map) else np.nan}
         for p in c.protocols:
             if p == "physics":
@@ -634,12 +738,27 @@ def ranking_table(c: Comparison) -> pd.DataFrame:
                 row[f"{p} {tag}"] = float(v.iloc[0]) if len(v) else np.nan
         s = sn[(sn.family == fam) & sn.passed.notna()]
         row["sanity"] = f"{int((s.passed == True).sum())}/{len(s)}" if len(s) else "-"  # noqa: E712
-        key = (failed, not np.isfinite(score), score if np.isfinite(score) else 0.0,
+        row["reason"] = reason
+        key = (RANKING_STATUSES.index(status), not np.isfinite(score), score if np.isfinite(score) else 0.0,
                row["in_map dist"] if np.isfinite(row["in_map dist"]) else np.inf)
         rows.append((key, row))
     rows.sort(key=lambda kr: kr[0])
-    df = pd.DataFrame([{"rank": i, **r} for i, (_, r) in enumerate(rows, 1)])
+    ranked = [(None if r["status"] == "not_applicable" else i, r) for i, (_, r) in enumerate(rows, 1)]
+    df = pd.DataFrame([{"rank": k, **r} for k, r in ranked])
+    if len(df):
+        df["rank"] = pd.Series([k for k, _ in ranked], dtype=object)
     return df
+
+
+def ranking_records(c: Comparison) -> list[dict]:
+    """The ranking as plain data (``--json``): ``[{"rank", "family", "status", "score", "reason"}]``, best
+    first; ``rank`` and a non-finite score ``None``."""
+    out = []
+    for r in ranking_table(c).to_dict("records"):
+        sc = r["score"]
+        out.append({"rank": None if r["rank"] is None else int(r["rank"]), "family": r["family"],
+                    "status": r["status"], "score": float(sc) if np.isfinite(sc) else None, "reason": r["reason"]})
+    return out
 
 
 #: the columns ``jturbo compare`` prints (the report has all of them)
@@ -650,3 +769,14 @@ SHORT_RANKING = ("rank", "family", "status", "score", "in_map err", "in_map eff"
 def short_ranking(c: Comparison) -> pd.DataFrame:
     rk = ranking_table(c)
     return rk[[k for k in SHORT_RANKING if k in rk.columns]]
+
+
+def ranking_notes(c: Comparison) -> list[str]:
+    """Lines printed under the ranking: why each family that is not ``ok`` is not (its status and reason),
+    and which families give identical flow-law numbers."""
+    from jturbo.lab.report import identical_flow_laws
+
+    rk = ranking_table(c)
+    out = [f"{r.family}: {r.status}: {r.reason}" for r in rk.itertuples(index=False) if r.status != "ok"]
+    out += [s.replace("`", "") for s in identical_flow_laws(c)]
+    return out

@@ -26,22 +26,52 @@ FLOW_CAP = 1.25
 TURBINE_RATIO_MIN = 1.05
 
 
-def speed_line(fit, speed: float, flow_cap: float, ratio_top: float, n: int = N_CURVE):
-    """(flow, ratio) of a fitted compressor speed line over its valid range (finite points only)."""
+def checked_speed_line(fit, speed: float, flow_cap: float, ratio_top: float, n: int = N_CURVE):
+    """``(flow, ratio, cut)`` of a fitted compressor speed line, drawn only where it is valid.
+
+    The line is sampled over its range (Model II: flow from the family's lower to its upper flow limit,
+    capped at ``flow_cap``; Model I: pressure ratio from 1 to 1.3 x the mapped range above 1) and ends at
+    the first sample that fails :func:`jturbo.lab.judge.line_validity` (non-finite, out of bounds, a
+    Model I fold; bounds from the map's largest flow ``flow_cap / FLOW_CAP`` and ratio ``ratio_top``).
+    ``cut`` is ``(flow, ratio, reason)`` of the last valid sample when the line was cut there — or when a
+    Model II line ends at its flow limit rising to a pressure ratio above 1 (a singularity: the pole
+    guard) — else ``None``. A Model I line is cut silently where it turns to reverse flow (above its own
+    top, outside the drawn map)."""
+    from jturbo.lab.judge import POLE_PR_TOL, line_validity
+
     lo, hi = predict(fit, "flow_limits", [speed])
     lo = float(lo[0]) if np.isfinite(lo[0]) else 0.0
-    hi = float(hi[0]) if np.isfinite(hi[0]) else flow_cap
+    declared = bool(np.isfinite(hi[0]))
+    hi = float(hi[0]) if declared else flow_cap
+    declared = declared and hi < flow_cap
     hi = min(hi, flow_cap)
     if not hi > lo:
-        hi = flow_cap
-    if getattr(fit, "direction", "II") == "II":
+        hi, declared = flow_cap, False
+    direction = getattr(fit, "direction", "II")
+    if direction == "II":
         q = np.linspace(max(lo, 0.0), hi, n)
         r = predict(fit, "predict_pressure_ratio", np.full(n, speed), q)
+        x, y = q, r
     else:
         r = np.linspace(1.0, 1.0 + 1.3 * (ratio_top - 1.0), n)
         q = predict(fit, "predict_mass_flow", np.full(n, speed), r)
-    ok = np.isfinite(q) & np.isfinite(r)
-    return q[ok], r[ok]
+        x, y = r, q
+    k, reason = line_validity(x, y, direction, flow_cap / FLOW_CAP, ratio_top)
+    q, r = q[:k], r[:k]
+    cut = None
+    if reason and k and "reverse flow" not in reason:
+        cut = (float(q[-1]), float(r[-1]), reason)
+    elif (not reason and direction == "II" and declared and k >= 2 and r[-1] > 1.0 + POLE_PR_TOL
+          and r[-1] > r[-2]):
+        cut = (float(q[-1]), float(r[-1]), f"singularity: the line ends at the model's flow limit (pole guard) "
+                                           f"at pressure ratio {r[-1]:.4g} > 1")
+    return q, r, cut
+
+
+def speed_line(fit, speed: float, flow_cap: float, ratio_top: float, n: int = N_CURVE):
+    """(flow, ratio) of a fitted compressor speed line over its valid range (:func:`checked_speed_line`)."""
+    q, r, _ = checked_speed_line(fit, speed, flow_cap, ratio_top, n)
+    return q, r
 
 
 def efficiency_field(fit, top_speed: float, flow_cap: float, n_speed: int = N_FIELD[0], n_flow: int = N_FIELD[1]):
@@ -67,24 +97,42 @@ def _fold_fit(run, protocol):
 
 def compressor_curves(run, m) -> dict:
     """``{"mapped": [(speed, q_lo, q_hi, q, r)], "extrapolated": [(fraction, speed, q, r)],
-    "drop_lowest": (speed, q, r) or None, "efficiency": (Q, R, E) or None}`` ({} when not fitted)."""
+    "drop_lowest": (speed, q, r) or None, "drop_highest": (speed, q, r, cut) or None, "efficiency": (Q, R, E)
+    or None, "cuts": [(q, r, reason)]}`` (``cut``: whether the ``drop_highest`` line was cut)
+    ({} when not fitted); every line only where valid, ``cuts`` where a line was cut (or ends at a
+    singularity), see :func:`checked_speed_line`."""
     fit = _fold_fit(run, "in_map")
     if fit is None:
         return {}
     flow_cap = FLOW_CAP * float(np.max(m.flow))
     ratio_top = float(np.max(m.ratio))
     top = float(np.max(m.line_speeds))
-    out = {"mapped": [], "extrapolated": [], "drop_lowest": None, "efficiency": None}
+    out = {"mapped": [], "extrapolated": [], "drop_lowest": None, "efficiency": None, "cuts": [],
+           "drop_highest": None}
+
+    def line(f, s, what):
+        q, r, cut = checked_speed_line(f, s, flow_cap, ratio_top)
+        if cut is not None:
+            out["cuts"].append((*cut[:2], f"{what}: {cut[2]}"))
+        elif q.size == 0:
+            out["cuts"].append((np.nan, np.nan, f"{what}: no valid part (not drawn)"))
+        return q, r
+
     for i in range(m.n_lines):
         q_line = np.asarray(m.flow)[m.line_points(i)]
         s = float(m.line_speeds[i])
-        out["mapped"].append((s, float(q_line.min()), float(q_line.max()), *speed_line(fit, s, flow_cap, ratio_top)))
+        out["mapped"].append((s, float(q_line.min()), float(q_line.max()), *line(fit, s, f"line at {s:.6g}")))
     for frac in EXTRAPOLATION_FRACTIONS:
-        out["extrapolated"].append((frac, frac * top, *speed_line(fit, frac * top, flow_cap, ratio_top)))
+        out["extrapolated"].append((frac, frac * top, *line(fit, frac * top, f"{frac:.0%} of top speed")))
     f_dl = _fold_fit(run, "drop_lowest")
     if f_dl is not None:
         s0 = float(np.min(m.line_speeds))
-        out["drop_lowest"] = (s0, *speed_line(f_dl, s0, flow_cap, ratio_top))
+        out["drop_lowest"] = (s0, *line(f_dl, s0, "drop_lowest prediction"))
+    f_dh = _fold_fit(run, "drop_highest")
+    if f_dh is not None:  # drawn by the figures only when it was cut (degenerate)
+        n_cuts = len(out["cuts"])
+        q, r = line(f_dh, top, "drop_highest prediction")
+        out["drop_highest"] = (top, q, r, len(out["cuts"]) > n_cuts)
     if getattr(fit, "has_efficiency", False) and getattr(fit, "direction", "II") == "II":
         try:
             out["efficiency"] = efficiency_field(fit, top, flow_cap)

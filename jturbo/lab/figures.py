@@ -127,6 +127,32 @@ def _mapped_speeds_with_ranges(m: CompressorMap):
     return out
 
 
+#: colour of the marks where a predicted line stops being valid (jturbo.lab.curves.checked_speed_line)
+DEGENERATE_COLOR = "tab:red"
+
+
+def mark_degenerate_lines(ax, cv: dict) -> list:
+    """Mark with a red cross where each predicted line of ``cv`` was cut (its valid part is all that is
+    drawn: up to a pole, a fold, out of bounds); returns the legend handle (none when nothing was cut)."""
+    cuts = cv.get("cuts") or []
+    if not cuts:
+        return []
+    handles = []
+    dh = cv.get("drop_highest")
+    if dh is not None and dh[3] and dh[1].size >= 2:  # the top line predicted without it, degenerate
+        ax.plot(dh[1], dh[2], color=DEGENERATE_COLOR, linestyle="-.", linewidth=1.6, zorder=7)
+        handles.append(Line2D([], [], color=DEGENERATE_COLOR, linestyle="-.", linewidth=1.6,
+                              label="top line predicted without it (drop_highest), degenerate"))
+    for q, r, _ in cuts:
+        if np.isfinite(q) and np.isfinite(r):
+            ax.plot([q], [r], linestyle="none", marker="X", markersize=8, color=DEGENERATE_COLOR,
+                    markeredgecolor="white", markeredgewidth=0.6, zorder=9)
+    kinds = sorted({reason.split(": ")[1].split(":")[0].split(" (")[0] for _, _, reason in cuts if ": " in reason})
+    handles.append(Line2D([], [], linestyle="none", marker="X", markersize=8, color=DEGENERATE_COLOR,
+                          label=f"line degenerate beyond here ({', '.join(kinds)}), drawn only where valid"))
+    return handles
+
+
 def draw_family_map(ax, c, family: str, *, compact: bool = False, contours: bool = True):
     """Draw one family's compressor map on ``ax`` (see the module docstring); returns legend handles."""
     from jturbo.compressor import lines as bl
@@ -174,6 +200,7 @@ def draw_family_map(ax, c, family: str, *, compact: bool = False, contours: bool
             ax.plot(q, r, color=DROP_COLOR, linestyle=":", linewidth=2.4, zorder=7)
             handles.append(Line2D([], [], color=DROP_COLOR, linestyle=":", linewidth=2.4,
                                   label="lowest line predicted without it (drop_lowest)"))
+        handles += mark_degenerate_lines(ax, cv)
     else:
         ax.text(0.5, 0.5, "\n".join(jplot.textwrap.wrap(f"{family}: {_failure_text(c, family)}", 40)),
                 transform=ax.transAxes, ha="center", va="center", color="tab:red", fontsize=8, zorder=10,
@@ -218,6 +245,9 @@ def _subtitle(c, family: str, compact: bool = False) -> str:
         out.append(f"sanity {int((s.passed == True).sum())}/{len(s)}" + ("" if compact else " passed"))  # noqa: E712
     if any(f["family"] == family for f in c.failures):
         out.insert(0, "FAILED")
+    elif (mt[mt.family == family].status == "degenerate").any():
+        out.insert(0, "DEGENERATE (" + ", ".join(dict.fromkeys(mt[(mt.family == family)
+                                                                  & (mt.status == "degenerate")].protocol)) + ")")
     return ", ".join(out)
 
 
@@ -339,8 +369,30 @@ def residuals_figure(c) -> Figure:
     return fig
 
 
+#: a bar longer than this many times the median |value| of its panel is clipped at that length, its
+#: value printed at the clip (one huge outlier, e.g. a 4000 % degenerate error, must not flatten the rest)
+BAR_CLIP_MEDIANS = 6.0
+
+
+def _bar_limits(values) -> float:
+    """The half-height of a bar panel: the largest |value|, at most ``BAR_CLIP_MEDIANS`` x the median."""
+    v = np.abs(np.asarray(values, float))
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return 1.0
+    med = float(np.median(v))
+    top = float(v.max())
+    if med > 0:
+        top = min(top, BAR_CLIP_MEDIANS * med)
+    return top if top > 0 else 1.0
+
+
 def drop_lowest_figure(c) -> Figure:
-    """Bar chart of the ``drop_lowest`` errors per family, with the in-map RMS for reference."""
+    """Bar chart of the ``drop_lowest`` errors per family, with the in-map RMS for reference.
+
+    ``ok`` and ``degenerate`` results are drawn (degenerate bars hatched and tagged "degenerate"); a bar
+    beyond ``BAR_CLIP_MEDIANS`` x the panel's median |value| is clipped there with its value printed, so
+    one outlier does not flatten the others; failed and not applicable results are tagged."""
     mt = c.metrics
     primary = "pressure_ratio" if c.map.kind == "compressor" else "mass_flow"
     fams = c.families
@@ -351,23 +403,45 @@ def drop_lowest_figure(c) -> Figure:
               ("efficiency", "efficiency error [points]")]
     x = np.arange(len(fams))
     for ax, (o, label) in zip(axes, panels):
+        def row(p, fam):
+            r = mt[(mt.family == fam) & (mt.protocol == p) & (mt.output == o)]
+            return r.iloc[0] if len(r) else None
+
         def get(p, col):
             vals = []
             for fam in fams:
-                r = mt[(mt.family == fam) & (mt.protocol == p) & (mt.output == o)]
-                vals.append(float(r[col].iloc[0]) if len(r) and r.status.iloc[0] == "ok" else np.nan)
+                r = row(p, fam)
+                vals.append(float(r[col]) if r is not None and r.status in ("ok", "degenerate") else np.nan)
             return np.array(vals)
 
         mean, std, rms = get("drop_lowest", "mean_pct"), get("drop_lowest", "std_pct"), get("drop_lowest", "rms_pct")
         rms_in = get("in_map", "rms_pct")
+        degenerate = np.array([(r := row("drop_lowest", f)) is not None and r.status == "degenerate" for f in fams])
+        lim = _bar_limits(np.concatenate([np.abs(mean) + np.nan_to_num(std), rms, rms_in]))
         w = 0.27
-        ax.bar(x - w, np.nan_to_num(mean), w, yerr=np.nan_to_num(std), capsize=2.5, color="tab:orange",
-               label="drop-lowest mean ± std", error_kw=dict(linewidth=0.8))
-        ax.bar(x, np.nan_to_num(rms), w, color="tab:red", label="drop-lowest RMS")
-        ax.bar(x + w, np.nan_to_num(rms_in), w, color="tab:blue", alpha=0.6, label="in-map RMS")
+        clip = lambda v: np.clip(np.nan_to_num(v), -lim, lim)  # noqa: E731
+        err_ok = np.isfinite(mean) & (np.abs(mean) + np.nan_to_num(std) <= lim)
+        hatch = ["xx" if d else "" for d in degenerate]
+        b1 = ax.bar(x - w, clip(mean), w, yerr=np.where(err_ok, np.nan_to_num(std), 0.0), capsize=2.5,
+                    color="tab:orange", label="drop-lowest mean ± std", error_kw=dict(linewidth=0.8))
+        b2 = ax.bar(x, clip(rms), w, color="tab:red", label="drop-lowest RMS")
+        ax.bar(x + w, clip(rms_in), w, color="tab:blue", alpha=0.6, label="in-map RMS")
+        for bars in (b1, b2):
+            for bar, h in zip(bars, hatch):
+                if h:
+                    bar.set_hatch(h)
+                    bar.set_edgecolor("black")
+        for xs, vals in ((x - w, mean), (x, rms), (x + w, rms_in)):
+            for k in np.flatnonzero(np.abs(np.nan_to_num(vals)) > lim):
+                ax.text(xs[k], np.sign(vals[k]) * lim * 0.98, f"{vals[k]:.3g}", ha="center",
+                        va="top" if vals[k] > 0 else "bottom", fontsize=6.2, rotation=90, color="black",
+                        bbox=dict(fc="white", ec="none", alpha=0.8, pad=0.5), zorder=5)
+        for k in np.flatnonzero(degenerate):
+            ax.text(x[k], 0.0, "degenerate", ha="center", va="bottom" if np.nan_to_num(rms[k]) <= 0 else "top",
+                    fontsize=6.5, rotation=90, color=DEGENERATE_COLOR, fontweight="bold", zorder=6)
         for k in np.flatnonzero(np.isnan(rms)):
-            st = mt[(mt.family == fams[k]) & (mt.protocol == "drop_lowest") & (mt.output == o)]
-            tag = "n/a" if len(st) == 0 or st.status.iloc[0] == "not_applicable" else "FAILED"
+            st = row("drop_lowest", fams[k])
+            tag = "n/a" if st is None or st.status == "not_applicable" else "FAILED"
             ax.text(x[k], 0.0, tag, ha="center", va="bottom", fontsize=7, rotation=90,
                     color="tab:red" if tag == "FAILED" else "0.4")
         ax.axhline(0.0, color="0.3", linewidth=0.8)
@@ -376,21 +450,17 @@ def drop_lowest_figure(c) -> Figure:
         ax.tick_params(axis="y", labelsize=7)
         ax.grid(True, axis="y", color="0.88", linewidth=0.5)
         ax.set_axisbelow(True)
-        finite = np.concatenate([np.abs(mean) + std, rms, rms_in])
-        finite = finite[np.isfinite(finite)]
-        if finite.size:
-            med = np.median(finite)
-            top = min(float(finite.max()), 6.0 * med if med > 0 else float(finite.max()))
-            ax.set_ylim(min(0.0, float(np.nanmin(np.concatenate([mean - std, [0.0]]))) * 1.1) if top > 0 else -1,
-                        top * 1.15 if top > 0 else 1)
-            clipped = np.flatnonzero(np.nan_to_num(rms) > top * 1.15)
-            for k in clipped:
-                ax.text(x[k], top * 1.1, f"{rms[k]:.3g}", ha="center", va="top", fontsize=6.5, color="tab:red")
+        low = float(np.nanmin(np.concatenate([clip(mean) - np.where(err_ok, np.nan_to_num(std), 0.0), [0.0]])))
+        ax.set_ylim(min(0.0, low * 1.1, -0.02 * lim), lim * 1.15)
     h, lab = axes[0].get_legend_handles_labels()
-    fig.legend(h, lab, loc="outside lower center", ncols=3, fontsize=7.5, frameon=False)
+    if any(r.status == "degenerate" for r in mt[mt.protocol == "drop_lowest"].itertuples(index=False)):
+        h.append(Patch(facecolor="white", edgecolor="black", hatch="xx", label="degenerate result (see report)"))
+        lab.append("degenerate result (see report)")
+    fig.legend(h, lab, loc="outside lower center", ncols=4, fontsize=7.5, frameon=False)
     low = float(np.min(c.map.line_speeds))
     fig.suptitle(f"Extrapolation to the lowest speed line ({jplot.speed_label(low, c.map.meta.speed_unit)}) "
-                 f"fitted without it — {map_label(c.map)}", fontsize=9.5)
+                 f"fitted without it — {map_label(c.map)}\n(bars beyond {BAR_CLIP_MEDIANS:g} x the panel's median "
+                 "are clipped, their value printed)", fontsize=9.5)
     return fig
 
 

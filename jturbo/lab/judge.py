@@ -343,3 +343,179 @@ def grid_nonfinite(values: dict) -> tuple[int, int]:
         bad += int(np.sum(~np.isfinite(a)))
         total += int(a.size)
     return bad, total
+
+
+# ---- degeneracy: predictions that are not usable results ----------------------------------------------
+#: A protocol result (family x protocol x output) is *degenerate* when the prediction it judges is not a
+#: usable extrapolation, whatever its error statistics say. The checks (each gives a reason):
+#:
+#: - ``error``: the RMS of the relative pressure-ratio or flow error (or of the orthogonal distance, in %
+#:   of the map's extent) exceeds ``DEGENERATE_RMS_PCT`` = 100 %. Rationale: a relative error of 100 %
+#:   is a prediction of twice the measured value (or of zero); a line that is off by more than the
+#:   measured value itself, on average, says nothing about the map. (The threshold is not tuned to any
+#:   map: it is the scale of the quantity itself.)
+#: - ``out of bounds``: a prediction at a judged point, or on the predicted line at a judged speed over
+#:   the judged range, with pressure ratio <= 0 or > ``BOUND_FACTOR`` (1.5) x the largest mapped one
+#:   (the bound of the sanity check ``pressure_ratio_bounded``), flow < 0 or > 1.5 x the largest mapped
+#:   flow, efficiency outside (0, 1).
+#: - ``non-finite`` predictions on the checked line (at the judged points they already make the row
+#:   ``failed``).
+#: - ``singularity``: the family's own end of the speed line (``flow_limits``: its pole guard) lies inside
+#:   the judged flow range, at a pressure ratio above 1 that the line rises to (a line that ends at Pi = 1
+#:   ends at its zero-head flow, and a falling line at a declared end, neither is a singularity): the
+#:   prediction beyond it is the guard's saturation, not the model (e.g. the rational flow law of
+#:   ``canova`` whose pole k3 moves left of a higher line's flows when extrapolated upward).
+#: - ``fold`` (Model I lines, flow from pressure ratio): along the line over the judged pressure ratios
+#:   the flow rises again, above its running minimum, by more than ``FOLD_TOL`` (1 %) of
+#:   the largest mapped flow: the line turns back (folds or loops) and is no function of flow. (1 % of
+#:   the map's flow is the size of a visible kink in the figures; smaller rises are reported by the
+#:   sanity check ``stable_branch_monotone`` instead.)
+#:
+#: The line checks sample each judged speed line at ``N_CHECK`` points over its judged range: Model II
+#: from the smallest to the largest judged flow of the line, Model I from its smallest to its largest
+#: judged pressure ratio (what a line does outside the judged range is the physics protocol's business:
+#: the sanity checks ``line_fold``, ``flow_bounded``, ``pressure_ratio_bounded`` over the whole grid). Only the fitted direction's line is checked (the other output, e.g. Model I flow of a
+#: Model II fit through its inverse, gets the error and bound checks at the judged points); the
+#: orthogonal distance, measured to that line, is degenerate whenever the fitted output is.
+DEGENERATE_RMS_PCT = 100.0
+BOUND_FACTOR = 1.5
+FOLD_TOL = 0.01
+N_CHECK = 129
+#: a flow limit whose pressure ratio is above 1 + this, and rising towards it (from ``1 - POLE_STEP`` of
+#: the limit), is a singularity (a pole the line rises to), not a zero-head end or a declared line end
+POLE_PR_TOL = 1e-3
+POLE_STEP = 0.02
+
+
+def line_validity(x, y, direction: str, flow_max: float, ratio_max: float) -> tuple[int, str]:
+    """How far a sampled speed line is valid: ``(n, reason)`` with the first ``n`` samples valid and
+    ``reason`` ("" when the whole line is) naming the check that ends it (see the degeneracy notes above).
+
+    ``direction == "II"``: ``x`` flow, ``y`` pressure ratio (ascending flow); ``"I"``: ``x`` pressure ratio
+    (ascending), ``y`` flow. A fold ends the valid part at the flow minimum before the rise."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n = x.size
+    finite = np.isfinite(x) & np.isfinite(y)
+    if direction == "II":
+        low, high = y <= 0.0, y > BOUND_FACTOR * ratio_max
+        what, limit = "pressure ratio", BOUND_FACTOR * ratio_max
+    else:
+        low, high = y < 0.0, y > BOUND_FACTOR * flow_max
+        what, limit = "flow", BOUND_FACTOR * flow_max
+    events = []
+    bad = np.flatnonzero(~finite)
+    if bad.size:
+        events.append((int(bad[0]), f"non-finite prediction at {x[bad[0]]:.6g}"))
+    for mask, text in ((low, f"{what} <= 0" if direction == "II" else "reverse flow (flow < 0)"),
+                       (high, f"{what} above {BOUND_FACTOR:g} x the largest mapped ({limit:.4g})")):
+        hit = np.flatnonzero(finite & mask)
+        if hit.size:
+            i = int(hit[0])
+            events.append((i, f"out of bounds: {text} at {x[i]:.6g} ({what} {y[i]:.4g})"))
+    if direction == "I" and n > 1:
+        yf = np.where(finite, y, np.inf)
+        run_min = np.minimum.accumulate(yf)
+        rise = np.where(finite, y - run_min, 0.0)
+        hit = np.flatnonzero(rise > FOLD_TOL * flow_max)
+        if hit.size:
+            i = int(hit[0])
+            turn = int(np.argmin(yf[: i + 1]))
+            events.append((turn + 1, f"fold: the line turns back at pressure ratio {x[turn]:.4g} (flow rises "
+                                     f"by {rise[i]:.3g} > {FOLD_TOL:.0%} of the largest mapped flow by {x[i]:.4g})"))
+    if not events:
+        return n, ""
+    i, reason = min(events, key=lambda e: e[0])
+    return i, reason
+
+
+def _unique(items):
+    return list(dict.fromkeys(items))
+
+
+def degeneracy_checks(fit, m: AbstractMap, idx, errs: dict) -> dict[str, list[str]]:
+    """Reasons, per output, why the predictions of ``fit`` judged on the map points ``idx`` are degenerate
+    (out of bounds at the judged points; for compressors also the line checks of the fitted direction),
+    see the notes above; the RMS threshold is applied by the caller to the pooled errors of a protocol.
+    ``errs`` is :func:`pointwise_errors` of ``fit``. Empty lists: nothing degenerate."""
+    idx = np.asarray(idx, int)
+    out = {o: [] for o in errs}
+    if idx.size == 0:
+        return out
+    q_all, r_all = np.asarray(m.flow, float), np.asarray(m.ratio, float)
+    flow_max, ratio_max = float(np.max(q_all)), float(np.max(r_all))
+    line = np.asarray(m.line)
+    bounds = {"pressure_ratio": (r_all, 0.0, BOUND_FACTOR * ratio_max, "pressure ratio"),
+              "mass_flow": (q_all, 0.0, BOUND_FACTOR * flow_max, "flow")}
+    for o, (meas, lo, hi, what) in bounds.items():
+        if o not in errs or (o == "pressure_ratio" and m.kind != "compressor"):
+            continue
+        e, valid = errs[o]
+        sel = idx[valid[idx]]
+        with np.errstate(invalid="ignore", over="ignore"):
+            pred = meas[sel] * (1.0 + e[sel] / 100.0)
+        strict_low = pred <= lo if o == "pressure_ratio" else pred < lo
+        bad = np.isfinite(pred) & (strict_low | (pred > hi))
+        if np.any(bad):
+            k = int(np.flatnonzero(bad)[0])
+            out[o].append(f"out of bounds: predicted {what} {pred[k]:.4g} at point {int(sel[k])} (line "
+                          f"{int(line[sel[k]])}; allowed {'(' if o == 'pressure_ratio' else '['}0, {hi:.4g}], "
+                          f"{BOUND_FACTOR:g} x the largest mapped){'' if bad.sum() == 1 else f', {int(bad.sum())} points'}")
+    if "efficiency" in errs and m.efficiency is not None:
+        e, valid = errs["efficiency"]
+        sel = idx[valid[idx]]
+        pred = np.asarray(m.efficiency, float)[sel] + e[sel] / 100.0
+        bad = np.isfinite(pred) & ((pred <= 0.0) | (pred >= 1.0))
+        if np.any(bad):
+            k = int(np.flatnonzero(bad)[0])
+            out["efficiency"].append(f"out of bounds: predicted efficiency {pred[k]:.6g} outside (0, 1) at point "
+                                     f"{int(sel[k])}{'' if bad.sum() == 1 else f', {int(bad.sum())} points'}")
+    if isinstance(m, CompressorMap):
+        direction = getattr(fit, "direction", "II")
+        own = "pressure_ratio" if direction == "II" else "mass_flow"
+        if own in out:
+            out[own] += compressor_line_checks(fit, m, idx, direction)
+        if own in out and out[own] and "orthogonal_distance" in out:
+            out["orthogonal_distance"].append(f"the predicted line is degenerate ({own}: {out[own][0]})")
+    return {o: _unique(v) for o, v in out.items()}
+
+
+def compressor_line_checks(fit, m: CompressorMap, idx, direction: str) -> list[str]:
+    """Line checks (non-finite, out of bounds, singularity, fold) of the fitted speed line at the speed of
+    every map line with judged points in ``idx``, over the judged range (notes above); one prediction call."""
+    q_all, r_all, s_all = (np.asarray(a, float) for a in (m.flow, m.ratio, m.speed))
+    flow_max, ratio_max = float(np.max(q_all)), float(np.max(r_all))
+    line = np.asarray(m.line)
+    lines = np.unique(line[idx])
+    speeds = np.array([float(np.mean(s_all[idx][line[idx] == k])) for k in lines])
+    t = np.linspace(0.0, 1.0, N_CHECK)
+    reasons = []
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        if direction == "II":
+            _, hi = predict(fit, "flow_limits", speeds)
+            lo = np.array([float(np.min(q_all[idx][line[idx] == k])) for k in lines])
+            q_end = np.array([float(np.max(q_all[idx][line[idx] == k])) for k in lines])
+            x = lo[:, None] + (q_end - lo)[:, None] * t[None, :]
+            hi_f = np.where(np.isfinite(hi), hi, np.inf)
+            at_hi = np.where(np.isfinite(hi_f), hi_f, 0.0)
+            s = np.broadcast_to(speeds[:, None], x.shape)
+            y_all = predict(fit, "predict_pressure_ratio", np.concatenate([s.ravel(), speeds, speeds]),
+                            np.concatenate([x.ravel(), at_hi, (1.0 - POLE_STEP) * at_hi]))
+            y = y_all[: x.size].reshape(x.shape)
+            p_hi, p_before = y_all[x.size: x.size + speeds.size], y_all[x.size + speeds.size:]
+        else:
+            r_lo = np.array([float(np.min(r_all[idx][line[idx] == k])) for k in lines])
+            r_end = np.array([float(np.max(r_all[idx][line[idx] == k])) for k in lines])
+            x = r_lo[:, None] + (r_end - r_lo)[:, None] * t[None, :]
+            s = np.broadcast_to(speeds[:, None], x.shape)
+            y = predict(fit, "predict_mass_flow", s.ravel(), x.ravel()).reshape(x.shape)
+    for j, k in enumerate(lines):
+        tag = f"line {int(k)} (speed {speeds[j]:.6g})"
+        n, why = line_validity(x[j], y[j], direction, flow_max, ratio_max)
+        if why:
+            reasons.append(f"{tag}: {why}")
+        if direction == "II" and np.isfinite(hi_f[j]) and 0.0 < hi_f[j] < q_end[j] and np.isfinite(p_hi[j]) \
+                and p_hi[j] > 1.0 + POLE_PR_TOL and p_hi[j] > p_before[j]:
+            reasons.append(f"{tag}: singularity: the model's line ends (its flow limit, a pole guard) at flow "
+                           f"{hi_f[j]:.4g}, inside the judged flow range up to {q_end[j]:.4g}, at pressure ratio "
+                           f"{p_hi[j]:.4g} > 1")
+    return reasons

@@ -5,11 +5,13 @@ Files (spec 08 §8.4):
 - ``metrics.csv``: the tidy metrics table (:data:`jturbo.lab.compare.METRIC_COLUMNS`), one row per
   family x protocol x output; ``*_pct`` columns in % (pressure ratio, flow: relative error; orthogonal
   distance: % of the map's normalised extent) or percentage points (efficiency).
-- ``sanity.csv``: family, check, value, passed, message.
+- ``sanity.csv``: family, check, value, passed, status (``ok``, ``violated``, ``degenerate``, ``failed``,
+  ``not_applicable``: :func:`jturbo.lab.compare.sanity_status`), message.
 - ``residuals.csv``: every judged point's error (family, protocol, fold, point, line, speed, flow, ratio,
   output, error).
 - ``comparison.json``: what ``jturbo compare --json`` prints.
-- ``report.md``: ranking table and rule, failures, protocols, per-family summary (metrics, sanity,
+- ``report.md``: ranking table and rule (with a note on families whose flow-law results are identical),
+  failures and degenerate results, protocols, per-family summary (metrics, sanity,
   fit mode and time, the family's notes), settings, software versions and data provenance.
 - PNG figures (:mod:`jturbo.lab.figures`), linked from the report.
 
@@ -95,17 +97,29 @@ def _ranking_section(c: Comparison) -> str:
     lines = ["## Ranking", ""]
     if len(rk) == 0:
         return "\n".join(lines + ["_(no families)_", ""])
-    lines.append(markdown_table(rk, 2))
+    lines.append(markdown_table(rk.drop(columns=["reason"], errors="ignore"), 2))
+    flagged = rk[rk.status != "ok"] if "reason" in rk.columns else rk.iloc[0:0]
+    for r in flagged.itertuples(index=False):
+        lines.append(f"- **{r.family}** ({r.status}): {_fmt(r.reason)}")
+    if len(flagged):
+        lines.append("")
     lines += [
-        "Rule: families whose fits or predictions failed (status FAILED) come last; the others are ordered by "
-        "`score`, the mean over the extrapolation protocols (drop_lowest, drop_two_lowest, drop_highest, loso) "
-        "of the RMS orthogonal distance from the measured points to the predicted speed lines, in % of the "
-        "map's normalised extent (fair to Model I and Model II families alike; spec 08 §8.2); ties by the "
-        "in-map RMS distance (`in_map dist`). `<protocol> err`: RMS pressure-ratio error in % (flow error for "
-        "Model I fits and turbines); `<protocol> eff`: RMS efficiency error in percentage points; `sanity`: "
-        "physics-grid checks passed / run.",
+        "Rule: `ok` families first, then `degenerate` ones (a protocol result or physics-grid check is "
+        f"degenerate: a prediction out of physical bounds, at a singularity, a folded line, or an RMS error above "
+        f"{judge.DEGENERATE_RMS_PCT:g} %; see Failures and degenerate results), then those whose fits or "
+        "predictions failed (FAILED); each group ordered by `score`, the mean over the extrapolation protocols "
+        "(drop_lowest, drop_two_lowest, drop_highest, loso) of the RMS orthogonal distance from the measured "
+        "points to the predicted speed lines, in % of the map's normalised extent (fair to Model I and Model II "
+        "families alike; spec 08 §8.2; degenerate results keep their finite numbers in it); ties by the in-map "
+        "RMS distance (`in_map dist`). Families that do not apply (`not_applicable`, e.g. a Model II-only "
+        "family when Model I is asked for) are listed last without a rank. `<protocol> err`: RMS "
+        "pressure-ratio error in % (flow error for Model I fits and turbines); `<protocol> eff`: RMS efficiency "
+        "error in percentage points; `sanity`: physics-grid checks passed / run.",
         "",
     ]
+    same = identical_flow_laws(c)
+    if same:
+        lines += ["Identical numbers: " + "; ".join(same), ""]
     winners = []
     mt = c.metrics[c.metrics.status == "ok"]
     for p in c.protocols:
@@ -120,17 +134,77 @@ def _ranking_section(c: Comparison) -> str:
     return "\n".join(lines)
 
 
+def degenerate_results(c: Comparison) -> list[dict]:
+    """Every degenerate protocol result and physics-grid check: ``{"family", "protocol", "what", "message"}``."""
+    out = [{"family": r.family, "protocol": r.protocol, "what": r.output, "message": r.message}
+           for r in c.metrics[c.metrics.status == "degenerate"].itertuples(index=False)]
+    if "status" in c.sanity.columns:
+        out += [{"family": r.family, "protocol": "physics", "what": r.check, "message": r.message}
+                for r in c.sanity[c.sanity.status == "degenerate"].itertuples(index=False)]
+    return out
+
+
 def _failures_section(c: Comparison) -> str:
-    lines = ["## Failures", ""]
-    if not c.failures:
-        return "\n".join(lines + ["None: no fit raised or ended with NaN/inf parameters, and every prediction on "
-                                  "the judged points and on the physics grid is finite (convergence per fit: "
-                                  "`converged` in metrics.csv).", ""])
-    lines.append("**The following failed** (a NaN/inf prediction or a fit that raised counts as a failure):")
-    lines.append("")
-    for f in c.failures:
-        lines.append(f"- **{f['family']}** / {f['protocol']} / {f['what']}: {f['message']}")
-    return "\n".join(lines + [""])
+    lines = ["## Failures and degenerate results", ""]
+    degenerate = degenerate_results(c)
+    if not c.failures and not degenerate:
+        return "\n".join(lines + ["None: no fit raised or ended with NaN/inf parameters, every prediction on "
+                                  "the judged points and on the physics grid is finite, and no result is "
+                                  f"degenerate (out of bounds, singular, folded, or an RMS error above "
+                                  f"{judge.DEGENERATE_RMS_PCT:g} %; convergence per fit: `converged` in metrics.csv).",
+                                  ""])
+    if c.failures:
+        lines.append("**The following failed** (a NaN/inf prediction or a fit that raised counts as a failure):")
+        lines.append("")
+        for f in c.failures:
+            lines.append(f"- **{f['family']}** / {f['protocol']} / {f['what']}: {f['message']}")
+        lines.append("")
+    else:
+        lines += ["Failed: none (no fit raised, no NaN/inf prediction).", ""]
+    if degenerate:
+        lines.append(f"**Degenerate results** (status `degenerate`: not usable predictions, whatever their error "
+                     f"statistics; the checks: a prediction out of physical bounds (pressure ratio <= 0 or > "
+                     f"{judge.BOUND_FACTOR:g} x the largest mapped, flow < 0 or > {judge.BOUND_FACTOR:g} x the "
+                     f"largest mapped, efficiency outside (0, 1)), a singularity (the model's pole) inside the "
+                     f"judged range, a Model I line that folds back, or an RMS error above "
+                     f"{judge.DEGENERATE_RMS_PCT:g} % — a prediction off by more than the measured value itself):")
+        lines.append("")
+        for f in degenerate:
+            lines.append(f"- **{f['family']}** / {f['protocol']} / {f['what']}: {f['message']}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def identical_flow_laws(c: Comparison) -> list[str]:
+    """Sentences naming families whose pressure-ratio and flow results are identical under every protocol
+    (e.g. ``canova`` and ``jensen_kristensen``: one flow law, (2.40)-(2.41), fitted the same way; they
+    differ in their efficiency models only)."""
+    mt = c.metrics[c.metrics.output.isin(["pressure_ratio", "mass_flow", "orthogonal_distance"])
+                   & c.metrics.status.isin(["ok", "degenerate"])]
+    fams = [f for f in c.families if len(mt[mt.family == f])]
+    key = {}
+    for f in fams:
+        sub = mt[mt.family == f].sort_values(["protocol", "output"])
+        key[f] = (tuple(zip(sub.protocol, sub.output)), sub[["mean_pct", "rms_pct", "max_pct"]].to_numpy())
+    groups, done = [], set()
+    for i, a in enumerate(fams):
+        if a in done:
+            continue
+        group = [a]
+        for b in fams[i + 1:]:
+            if b not in done and key[a][0] == key[b][0] and np.allclose(key[a][1], key[b][1], rtol=1e-9, atol=1e-12):
+                group.append(b)
+        if len(group) > 1:
+            done.update(group)
+            groups.append(group)
+    out = []
+    for g in groups:
+        law = {type(c.runs[f].family).pressure_ratio for f in g if c.runs[f].family is not None}
+        why = (f"they share one flow law ({next(iter(law)).__qualname__}) fitted the same way"
+               if len(law) == 1 else "their flow models give the same predictions")
+        out.append(f"{', '.join(f'`{f}`' for f in g)} give identical pressure-ratio, flow and distance results: "
+                   f"{why}; they differ in efficiency only")
+    return out
 
 
 def _protocols_section(c: Comparison) -> str:
@@ -181,7 +255,8 @@ def _family_section(c: Comparison, name: str, figures: dict[str, str]) -> str:
                 sub = ok[ok.output == o].set_index("protocol")
                 tbl[OUTPUT_TITLES[o] + " mean/std/RMS/max"] = [
                     (" / ".join(_fmt(sub.loc[p, k], 2) for k in ("mean_pct", "std_pct", "rms_pct", "max_pct"))
-                     + ("" if sub.loc[p, "status"] == "ok" else " FAILED")) if p in sub.index else "–"
+                     + {"ok": "", "degenerate": " DEGENERATE"}.get(sub.loc[p, "status"], " FAILED"))
+                    if p in sub.index else "–"
                     for p in tbl.protocol]
         tbl["n"] = [int(ok[(ok.protocol == p)].n.max()) for p in tbl.protocol]
         lines += [markdown_table(tbl)]
@@ -190,7 +265,8 @@ def _family_section(c: Comparison, name: str, figures: dict[str, str]) -> str:
         lines.append(f"- not applicable: {r.output} ({r.protocol}…): {r.message}")
     s = c.sanity[c.sanity.family == name]
     if len(s):
-        lines += ["", "Sanity (physics grid):", "", markdown_table(s[["check", "value", "passed", "message"]])]
+        lines += ["", "Sanity (physics grid):", "",
+                  markdown_table(s[[k for k in ("check", "value", "passed", "status", "message") if k in s.columns]])]
     if run.notes:
         lines += ["Notes from the fits:", ""] + [f"- {n}" for n in run.notes[:12]]
         if len(run.notes) > 12:

@@ -81,18 +81,33 @@ THRESHOLDS = {
     "choke_flow_monotone": 1e-9,
     "pressure_ratio_bounded": 1.5,
     "non_finite": 0.0,
+    "line_fold": 0.0,
+    "flow_bounded": 1.5,
 }
+#: the rows of a Model II fit and of a Model I fit, in order
+CHECKS_II = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_crossings", "efficiency_out_of_range",
+             "c1_slope_jump", "choke_flow_monotone", "pressure_ratio_bounded", "non_finite")
+CHECKS_I = ("zero_flow_zero_speed", "stable_branch_monotone", "line_fold", "speed_line_crossings",
+            "efficiency_out_of_range", "c1_slope_jump", "choke_flow_monotone", "flow_bounded", "non_finite")
+#: checks whose failure means the prediction is degenerate (left physical bounds, or a line folds back),
+#: not just unphysical in shape: the lab reports them with status ``degenerate`` (non-finite values are
+#: a failure of their own)
+DEGENERACY_CHECKS = ("efficiency_out_of_range", "pressure_ratio_bounded", "line_fold", "flow_bounded")
+#: Model I grid: the pressure ratios of a line run from 1 to 1 + RATIO_OVERSHOOT (Pi_top(N) - 1)
+RATIO_OVERSHOOT = 1.3
 
 #: the requirement of spec 02 §2.8 (item number) that each check measures
 SPEC_ITEM = {"zero_flow_zero_speed": 1, "stable_branch_monotone": 2, "choke_flow_monotone": 3,
              "speed_line_crossings": 4, "efficiency_out_of_range": 5, "c1_slope_jump": 6,
-             "pressure_ratio_bounded": 6, "non_finite": 6}
+             "pressure_ratio_bounded": 6, "non_finite": 6, "line_fold": 2, "flow_bounded": 6}
 
 
-def checks_for_items(*items: int) -> tuple[str, ...]:
-    """Names of the checks that measure the given spec 02 §2.8 items (in the order of ``THRESHOLDS``), e.g.
-    ``checks_for_items(1, 2, 4, 5, 6)`` for the acceptance of issues 4 and 5."""
-    return tuple(c for c in THRESHOLDS if SPEC_ITEM[c] in items)
+def checks_for_items(*items: int, direction: str = "II") -> tuple[str, ...]:
+    """Names of the checks of a Model ``direction`` fit (:data:`CHECKS_II` / :data:`CHECKS_I`) that measure
+    the given spec 02 §2.8 items (in the order of ``THRESHOLDS``), e.g. ``checks_for_items(1, 2, 4, 5, 6)``
+    for the acceptance of issues 4 and 5."""
+    rows = CHECKS_I if direction == "I" else CHECKS_II
+    return tuple(c for c in THRESHOLDS if SPEC_ITEM[c] in items and c in rows)
 C1_ABS_TOL = 1e-3
 ZOOM_LEVELS = 3
 ZOOM_POINTS = 257
@@ -184,7 +199,7 @@ def _max_jump(q, p, q_scale, p_scale):
     return jump.max(axis=-1), jump.argmax(axis=-1)
 
 
-def _zoom_c1(fit, speeds, q, p, lines, q_scale, p_scale, refine, levels=ZOOM_LEVELS):
+def _zoom_c1(fit, speeds, q, p, lines, q_scale, p_scale, refine, levels=ZOOM_LEVELS, predict=None):
     """Re-test lines whose slope jump did not shrink, on local grids around the worst jump.
 
     A kink keeps its slope jump under every refinement; a smooth but narrow feature (e.g. a surge
@@ -192,6 +207,7 @@ def _zoom_c1(fit, speeds, q, p, lines, q_scale, p_scale, refine, levels=ZOOM_LEV
     Each level zooms onto +-4 cells of the previous grid with 256 intervals (32x finer). Returns the
     set of lines that still fail after ``levels`` zooms, and the last (fine, coarse) jumps per line.
     """
+    predict = fit.predict_pressure_ratio if predict is None else predict
     h = q[:, 1] - q[:, 0]
     _, arg = _max_jump(q, p, q_scale, p_scale)
     centre = q[np.arange(q.shape[0]), arg + 1]
@@ -202,12 +218,12 @@ def _zoom_c1(fit, speeds, q, p, lines, q_scale, p_scale, refine, levels=ZOOM_LEV
             break
         qs, ss = [], []
         for j in failing:
-            lo = max(centre[j] - 4.0 * h[j], 0.0)
+            lo = max(centre[j] - 4.0 * h[j], q[j, 0])
             hi = min(centre[j] + 4.0 * h[j], q[j, -1])
             qs.append(np.linspace(lo, hi, ZOOM_POINTS))
             ss.append(np.full(ZOOM_POINTS, speeds[j]))
         qz = np.array(qs)
-        pz = np.asarray(fit.predict_pressure_ratio(np.concatenate(ss), qz.ravel()), float).reshape(qz.shape)
+        pz = np.asarray(predict(np.concatenate(ss), qz.ravel()), float).reshape(qz.shape)
         jf, argf = _max_jump(qz, pz, q_scale, p_scale)
         jc, _ = _max_jump(qz[:, ::refine], pz[:, ::refine], q_scale, p_scale)
         still = []
@@ -221,14 +237,27 @@ def _zoom_c1(fit, speeds, q, p, lines, q_scale, p_scale, refine, levels=ZOOM_LEV
     return failing, last
 
 
+def sanity_direction(fit) -> str | None:
+    """The direction the sanity grid evaluates ``fit`` in: its fitted direction when the family has it,
+    else the one it has (``None`` when it has neither)."""
+    d = getattr(fit, "direction", None)
+    if d in ("I", "II") and _has(fit, d):
+        return d
+    for d in ("II", "I"):
+        if _has(fit, d):
+            return d
+    return None
+
+
 def sanity_scores(fit, m=None, grid=None, *, speed_min=None, speed_fraction=SPEED_FRACTION,
                   n_speeds=N_SPEEDS, n_flow=N_FLOW, refine=REFINE, flow_cap=FLOW_CAP, speed_max=None) -> list[dict]:
     """The sanity scores of ``fit`` (see the module docstring); a list of row dicts."""
     if m is not None and getattr(m, "kind", "compressor") != "compressor":
         return []
-    if not _has(fit, "II"):
-        msg = f"not applicable: family '{fit.family.name}' has no Model II (pressure ratio from flow)"
-        return [_row("model_ii", None, None, msg, threshold=None)]
+    direction = sanity_direction(fit)
+    if direction is None:
+        msg = f"not applicable: family '{fit.family.name}' has neither Model I nor Model II"
+        return [_row("model", None, None, msg, threshold=None)]
     speeds = grid_speeds(m, grid, speed_min=speed_min, speed_fraction=speed_fraction, n_speeds=n_speeds,
                          speed_max=speed_max)
     n_flow = int(n_flow)
@@ -241,6 +270,8 @@ def sanity_scores(fit, m=None, grid=None, *, speed_min=None, speed_fraction=SPEE
         cap = float(flow_cap) * float(np.max(np.asarray(m.mass_flow, float)))
     else:
         raise ValueError("sanity grid: pass the map or a grid with a flow cap")
+    if direction == "I":
+        return model_i_scores(fit, m, speeds, n_flow=n_flow, refine=refine, cap=cap)
     ends, declared, raw_hi = _line_ends(fit, speeds, cap)
     S, F = speeds.size, n_flow
     frac = np.linspace(0.0, 1.0, F)
@@ -389,5 +420,158 @@ def sanity_scores(fit, m=None, grid=None, *, speed_min=None, speed_fraction=SPEE
         rows.append(_row("pressure_ratio_bounded", v, bool(np.isfinite(v) and v <= THRESHOLDS["pressure_ratio_bounded"]
                                                           and p_min >= 0.0),
                          f"grid Pi in [{p_min:.4g}, {p_max:.4g}], largest mapped {p_max_map:.4g}"))
+    rows.append(_row("non_finite", n_bad, n_bad == 0, msg))
+    return rows
+
+
+# ---- Model I: flow from pressure ratio ------------------------------------------------------------------
+def line_tops(m, speeds) -> np.ndarray:
+    """``Pi_top(N)`` of each grid speed: the map's zero-slope (top) points interpolated linearly in speed,
+    held at the top line's above it, and below the lowest line scaled like the Euler head,
+    ``1 + (Pi_top,low - 1) (N / N_low)^2`` (the grid of the Model I physics penalties of
+    :func:`jturbo.compressor.mlp.model1_grid`)."""
+    from jturbo.compressor.lines import zero_slope_points
+
+    zs = zero_slope_points(m)
+    s, p = np.asarray(zs.speed, float), np.asarray(zs.pressure_ratio, float)
+    order = np.argsort(s)
+    s, p = s[order], p[order]
+    speeds = np.asarray(speeds, float)
+    return np.where(speeds < s[0], 1.0 + (p[0] - 1.0) * (speeds / s[0]) ** 2, np.interp(speeds, s, p))
+
+
+def model_i_scores(fit, m, speeds, *, n_flow=N_FLOW, refine=REFINE, cap=None) -> list[dict]:
+    """The sanity rows of a Model I fit (flow from pressure ratio), :data:`CHECKS_I` (module docstring)."""
+    from jturbo.lab.judge import BOUND_FACTOR, FOLD_TOL
+
+    if m is None:
+        raise ValueError("the Model I sanity grid needs the map (its line tops give the pressure-ratio range)")
+    speeds = np.asarray(speeds, float)
+    q_max = float(np.max(np.asarray(m.mass_flow, float)))
+    top = line_tops(m, speeds)
+    S, F = speeds.size, int(n_flow)
+    t = np.linspace(0.0, 1.0, F)
+    r = 1.0 + RATIO_OVERSHOOT * (top - 1.0)[:, None] * t[None, :]
+    inside = r <= top[:, None] * (1.0 + 1e-12)
+    s = np.broadcast_to(speeds[:, None], r.shape)
+    s_cross = np.broadcast_to(speeds[1:, None], (S - 1, F))
+    low_speed = float(speeds[0])
+    n_eps = 0.1 * low_speed
+    s_all = np.concatenate([s.ravel(), s_cross.ravel(), [n_eps, low_speed]])
+    r_all = np.concatenate([r.ravel(), r[:-1].ravel(), [1.0, 1.0]])
+    q_all = np.asarray(fit.predict_mass_flow(s_all, r_all), float)
+    q = q_all[: S * F].reshape(S, F)
+    q_next = q_all[S * F: S * F + (S - 1) * F].reshape(S - 1, F)
+    q_eps, q_low = q_all[-2], q_all[-1]
+    finite = np.isfinite(q)
+    eff = None
+    if getattr(fit, "has_efficiency", False):
+        use = inside & finite & (q > 0)
+        eff = np.full(q.shape, np.nan)
+        if np.any(use):
+            eff[use] = np.asarray(fit.predict_efficiency(s[use], q[use]), float)
+    n_bad = int(np.count_nonzero(~np.isfinite(q_all)))
+    if eff is not None:
+        use = inside & finite & (q > 0)
+        n_bad += int(np.count_nonzero(~np.isfinite(eff[use])))
+    if n_bad:
+        i = int(np.flatnonzero(~np.isfinite(q_all))[0]) if np.any(~np.isfinite(q_all)) else None
+        where = (f"flow at speed {s_all[i]:.6g}, pressure ratio {r_all[i]:.6g}" if i is not None
+                 else "efficiency at a grid flow")
+        msg = f"{n_bad} non-finite values on the grid (first: {where})"
+        warnings.warn(f"sanity grid of family '{fit.family.name}': {msg}", SanityWarning, stacklevel=3)
+    else:
+        msg = "every grid prediction finite"
+    rows = []
+    # 1. zero speed, Pi = 1: no flow
+    v = abs(q_eps) / q_max
+    rows.append(_row("zero_flow_zero_speed", v, bool(np.isfinite(v) and v <= THRESHOLDS["zero_flow_zero_speed"]),
+                     f"|m(N = {n_eps:.6g}, Pi = 1)| = {abs(q_eps):.6g} ({v:.3g} of the largest mapped flow "
+                     f"{q_max:.6g}); m({low_speed:.6g}, 1) = {q_low:.6g}"))
+    # 2. monotone branch: flow non-increasing in Pi up to the line's top
+    rising = []
+    for j in range(S):
+        qj = q[j, inside[j]]
+        if not np.all(np.isfinite(qj)) or (qj.size > 1 and np.max(np.diff(qj)) > REL_TOL * max(1.0, float(np.max(np.abs(qj))))):
+            rising.append(j)
+    v = len(rising) / S
+    rows.append(_row("stable_branch_monotone", v, v <= 0.0,
+                     "flow rises with pressure ratio below the line top on speed(s) "
+                     + ", ".join(f"{speeds[j]:.6g}" for j in rising[:6]) if rising
+                     else f"all {S} grid lines: flow non-increasing in pressure ratio from 1 to the line top"))
+    # 2b. folds: the line turns back (flow rises above its running minimum by > FOLD_TOL of the mapped flow)
+    folds = []
+    for j in range(S):
+        qj = np.where(finite[j], q[j], np.inf)
+        rise = np.where(finite[j], q[j] - np.minimum.accumulate(qj), 0.0)
+        k = int(np.argmax(rise))
+        if rise[k] > FOLD_TOL * q_max:
+            folds.append(f"{speeds[j]:.6g} (rise {rise[k]:.3g} by Pi {r[j, k]:.4g})")
+    v = len(folds) / S
+    rows.append(_row("line_fold", v, v <= 0.0,
+                     f"{len(folds)} of {S} grid lines fold back (flow rises with pressure ratio by more than "
+                     f"{FOLD_TOL:.0%} of the largest mapped flow): " + "; ".join(folds[:4]) if folds else
+                     f"no grid line folds back on Pi in [1, 1 + {RATIO_OVERSHOOT:g} (Pi_top - 1)]"))
+    # 4. crossings: at equal pressure ratio the higher speed passes more flow
+    crossings = []
+    for j in range(S - 1):
+        common = inside[j] & (r[j] <= top[j + 1] * (1.0 + 1e-12))
+        d = q_next[j] - q[j]
+        tol = REL_TOL * np.maximum(1.0, np.abs(q[j]))
+        hit = common & ((d < -tol) | ~np.isfinite(d))
+        if np.any(hit):
+            crossings.append(f"{speeds[j]:.6g}/{speeds[j + 1]:.6g} at pressure ratio {r[j][np.argmax(hit)]:.6g}")
+    rows.append(_row("speed_line_crossings", len(crossings), len(crossings) == 0,
+                     "higher speed passes less flow than lower speed: " + "; ".join(crossings[:5]) if crossings
+                     else f"no crossings among {S} grid lines"))
+    # 5. efficiency in (0, 1) at the predicted flows
+    if eff is not None:
+        use = inside & finite & (q > 0)
+        e = eff[use]
+        out = ~np.isfinite(e) | (e <= 0.0) | (e >= 1.0)
+        v = float(np.mean(out)) if e.size else 0.0
+        rng = (f"efficiency in [{np.nanmin(e):.4g}, {np.nanmax(e):.4g}]" if np.any(np.isfinite(e)) else "no finite efficiency")
+        rows.append(_row("efficiency_out_of_range", v, v <= 0.0,
+                         f"{int(out.sum())} of {out.size} points (forward flow, Pi up to the line top) outside (0, 1); {rng}"))
+    # 6a. C1 along the lines, flow against pressure ratio
+    r_scale = float(np.max(r))
+    q_scale = float(np.nanmax(np.abs(np.where(finite, q, np.nan)))) if np.any(finite) else 1.0
+    j_fine, j_coarse, _ = _slope_jumps(r, np.where(finite, q, np.nan), r_scale, q_scale, refine)
+    thr = THRESHOLDS["c1_slope_jump"]
+    ok_lines = (j_fine <= thr * j_coarse) | (j_fine <= C1_ABS_TOL)
+    n_zoomed = int(np.sum(~ok_lines))
+    v = float(np.max(j_fine)) if S else 0.0
+    if n_zoomed and np.all(finite):
+        still, last = _zoom_c1(fit, speeds, r, q, set(np.flatnonzero(~ok_lines).tolist()), r_scale, q_scale, refine,
+                               predict=fit.predict_mass_flow)
+        ok_lines = np.ones(S, bool)
+        ok_lines[still] = False
+        for j in still:
+            j_fine[j], j_coarse[j] = last[j]
+    bad = np.flatnonzero(~ok_lines)
+    rows.append(_row("c1_slope_jump", v, bool(np.all(ok_lines)) and bool(np.all(finite)),
+                     ("flow slope does not converge under refinement on speed(s) "
+                      + ", ".join(f"{speeds[j]:.6g} (fine {j_fine[j]:.3g} vs coarse {j_coarse[j]:.3g})" for j in bad[:4]))
+                     if bad.size else f"largest normalised slope jump {v:.3g} (flow against pressure ratio)"
+                     + (f"; {n_zoomed} line(s) resolved by local refinement" if n_zoomed else "")))
+    # 3. choke flow (the flow at Pi = 1) non-decreasing in speed
+    choke = q[:, 0]
+    if np.all(np.isfinite(choke)):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dec = (choke[:-1] - choke[1:]) / np.abs(choke[:-1])
+        v = float(max(0.0, np.nanmax(dec))) if S > 1 else 0.0
+        rows.append(_row("choke_flow_monotone", v, v <= THRESHOLDS["choke_flow_monotone"],
+                         f"choke flow (the flow at Pi = 1) from {choke[0]:.6g} at {speeds[0]:.6g} to {choke[-1]:.6g} "
+                         f"at {speeds[-1]:.6g}; largest relative decrease {v:.3g}"))
+    else:
+        rows.append(_row("choke_flow_monotone", float("nan"), False,
+                         f"choke flow (the flow at Pi = 1) undefined on {int(np.sum(~np.isfinite(choke)))} grid lines"))
+    # 6b. bounded: forward flow up to the line top, at most BOUND_FACTOR x the largest mapped flow
+    q_hi = float(np.nanmax(np.where(finite, q, np.nan))) if np.any(finite) else float("nan")
+    q_lo = float(np.nanmin(np.where(finite & inside, q, np.nan))) if np.any(finite & inside) else float("nan")
+    v = q_hi / q_max
+    rows.append(_row("flow_bounded", v, bool(np.isfinite(v) and v <= BOUND_FACTOR and q_lo >= -REL_TOL * q_max),
+                     f"grid flow up to {q_hi:.4g} ({v:.3g} x the largest mapped {q_max:.4g}; bound {BOUND_FACTOR:g}); "
+                     f"smallest flow below the line tops {q_lo:.4g} (must be >= 0)"))
     rows.append(_row("non_finite", n_bad, n_bad == 0, msg))
     return rows

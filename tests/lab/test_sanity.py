@@ -14,7 +14,7 @@ import pytest
 from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit
 from jturbo.compressor.scales import Scales
 from jturbo.lab.protocols import physics_grid
-from jturbo.lab.sanity import SanityWarning, THRESHOLDS, all_passed, failed_checks, sanity_scores
+from jturbo.lab.sanity import CHECKS_II, SanityWarning, THRESHOLDS, all_passed, failed_checks, sanity_scores
 from jturbo.maps import CompressorMap, MapMeta, TurbineMap
 
 N_TOP = 1.3e5
@@ -90,7 +90,7 @@ def rows_of(fit, m, **kw):
 
 def test_physical_toy_passes_every_check(toy_map):
     rows = sanity_scores(toy_fit(), toy_map)
-    assert [r["check"] for r in rows] == list(THRESHOLDS)
+    assert [r["check"] for r in rows] == list(CHECKS_II)
     assert all_passed(rows) and not failed_checks(rows), rows
     r = {x["check"]: x for x in rows}
     # Pi(0, N) - 1 = (N / N_top)^2 at N_eps = 0.1 x 10 % of the lowest mapped speed
@@ -141,10 +141,6 @@ def test_lab_grid_and_speed_min(toy_map):
 
 
 def test_not_applicable_cases(toy_map):
-    params = {"flow": {k: jnp.asarray(v) for k, v in GOOD.items()}, "eff": {}}
-    rows = sanity_scores(CompressorFit(ModelIOnly(), params, SCALES, "I"), toy_map)
-    assert [(r["check"], r["value"], r["passed"]) for r in rows] == [("model_ii", None, None)]
-    assert "no Model II" in rows[0]["message"]
     turbine = TurbineMap(speed=[1.0, 1.0], mass_flow=[0.1, 0.2], expansion_ratio=[1.5, 2.0],
                          meta=MapMeta(kind="turbine"))
     assert sanity_scores(toy_fit(), turbine) == []
@@ -164,7 +160,10 @@ def test_fit_without_efficiency_data_gets_no_efficiency_check(toy_map):
 def test_checks_name_the_spec_items_they_measure():
     from jturbo.lab.sanity import SPEC_ITEM, checks_for_items
 
-    assert set(SPEC_ITEM) == set(THRESHOLDS)  # every check says which §2.8 item it measures
+    from jturbo.lab.sanity import CHECKS_I
+
+    assert set(SPEC_ITEM) == set(THRESHOLDS) == set(CHECKS_I) | set(CHECKS_II)  # every check names its §2.8 item
     assert checks_for_items(3) == ("choke_flow_monotone",)
-    assert checks_for_items(1, 2, 4, 5, 6) == tuple(c for c in THRESHOLDS if c != "choke_flow_monotone")
+    assert checks_for_items(1, 2, 4, 5, 6) == tuple(c for c in CHECKS_II if c != "choke_flow_monotone")
+    assert checks_for_items(2, direction="I") == ("stable_branch_monotone", "line_fold")
     assert checks_for_items(7) == ()  # item 7 (restriction below Pi = 1) has no check yet
