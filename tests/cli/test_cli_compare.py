@@ -22,7 +22,7 @@ from jturbo.lab.protocols import POINT_PROTOCOLS, PROTOCOLS
 
 METRIC_KEYS = ["family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n", "status",
                "message", "converged", "n_fits"]
-SANITY_KEYS = ["family", "check", "value", "passed", "message"]
+SANITY_KEYS = ["family", "check", "value", "passed", "status", "message"]
 GT35V = CANONICAL / "gt35v_compressor.csv"
 CACHE = REPO / ".pytest_cache" / "jturbo-jax"
 
@@ -59,14 +59,36 @@ def test_every_registered_family_under_every_protocol(full):
         assert any(r["family"] == f for r in d["sanity"]), f  # the physics protocol
     assert [p["protocol"] for p in d["protocols"]] == list(PROTOCOLS)
     assert all(p["applicable"] for p in d["protocols"])  # GT35V has 7 speed lines
-    # every metrics row has a status; failures, if any, carry their reason
+    # every metrics row has a status; nothing fails on GT35V; a row that is not ok carries its reason
     for r in d["metrics"]:
-        assert r["status"] in ("ok", "failed", "not_applicable")
+        assert r["status"] in ("ok", "degenerate", "not_applicable"), r
         if r["status"] != "ok":
             assert r["message"]
-        else:
+        if r["status"] in ("ok", "degenerate"):
             assert r["n"] > 0 and r["rms_pct"] >= abs(r["mean_pct"]) - 1e-12
             assert np.isclose(r["rms_pct"] ** 2, r["mean_pct"] ** 2 + r["std_pct"] ** 2, rtol=1e-9)
+        if r["status"] == "ok" and r["output"] != "efficiency":  # issue 19: no nonsense marked ok
+            assert r["rms_pct"] <= 100.0, r
+    # the pole of the rational flow law reached upward (issue 19): 262 % pressure-ratio RMS, degenerate
+    for fam in ("canova", "jensen_kristensen"):
+        pr = next(r for r in d["metrics"] if r["family"] == fam and r["protocol"] == "drop_highest"
+                  and r["output"] == "pressure_ratio")
+        assert pr["status"] == "degenerate" and abs(pr["rms_pct"] - 262.2) < 0.5 and "RMS 262 %" in pr["message"]
+    # every family has applicable sanity rows, Model I families included (issue 19: no "-")
+    for f in fams:
+        assert sum(r["passed"] is not None for r in d["sanity"] if r["family"] == f) >= 7, f
+    # the ranking: every family once, ok before degenerate, scores ascending within each group
+    rk = d["ranking"]
+    assert sorted(r["family"] for r in rk) == sorted(fams) and [r["rank"] for r in rk] == list(range(1, len(fams) + 1))
+    order = {"ok": 0, "degenerate": 1, "FAILED": 2}
+    assert [order[r["status"]] for r in rk] == sorted(order[r["status"]] for r in rk)
+    for status in order:
+        scores = [r["score"] for r in rk if r["status"] == status]
+        assert scores == sorted(scores)
+    by = {r["family"]: r for r in rk}
+    assert by["canova"]["status"] == by["jensen_kristensen"]["status"] == "degenerate"
+    assert by["canova"]["score"] == by["jensen_kristensen"]["score"]  # one flow law, fitted the same way
+    assert by["mlp_model1"]["status"] == "degenerate" and "physics: line_fold" in by["mlp_model1"]["reason"]
     loso = [r for r in d["metrics"] if r["protocol"] == "loso" and r["status"] == "ok"
             and r["output"] == "pressure_ratio"]
     assert loso and all(r["n"] == 51 and r["n_fits"] == 7 for r in loso)
@@ -80,7 +102,8 @@ def test_json_keys_are_stable(full):
     _, d, _ = full
     assert list(d["metrics"][0]) == METRIC_KEYS
     assert list(d["sanity"][0]) == SANITY_KEYS
-    assert {"metrics", "sanity", "protocols", "failures", "map", "out"} == set(d)
+    assert {"metrics", "sanity", "protocols", "failures", "ranking", "map", "out"} == set(d)
+    assert list(d["ranking"][0]) == ["rank", "family", "status", "score", "reason"]
 
 
 def test_the_folder_has_tables_report_and_figures(full):
@@ -94,6 +117,9 @@ def test_the_folder_has_tables_report_and_figures(full):
         assert png.stat().st_size > 30_000, png
     report = (out / "report.md").read_text()
     assert "## Ranking" in report and "Gertrud-Violett/TurboTools" in report
+    failures = report.split("## Failures and degenerate results")[1].split("## Protocols")[0]
+    assert "None:" not in failures and "**canova** / drop_highest / pressure_ratio: degenerate" in failures
+    assert "`canova`, `jensen_kristensen` give identical pressure-ratio" in report
     assert not list(out.parent.glob(".gt35v.*"))  # no temporary folders left beside it
     assert "compare" in stderr  # the tqdm progress bar went to stderr
 
@@ -117,7 +143,7 @@ def test_force_replaces_the_folder_atomically(full, tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert "old.txt" not in names and {"metrics.csv", "report.md", "sanity.csv"} <= set(names)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again"]
-    assert "ranking on" in stdout and "| 1 | canova |" in stdout
+    assert "ranking on" in stdout and "| 1 | canova | ok |" in stdout
 
 
 def test_out_is_required(capsys):
