@@ -89,10 +89,13 @@ CHECKS_II = ("zero_flow_zero_speed", "stable_branch_monotone", "speed_line_cross
              "c1_slope_jump", "choke_flow_monotone", "pressure_ratio_bounded", "non_finite")
 CHECKS_I = ("zero_flow_zero_speed", "stable_branch_monotone", "line_fold", "speed_line_crossings",
             "efficiency_out_of_range", "c1_slope_jump", "choke_flow_monotone", "flow_bounded", "non_finite")
-#: checks whose failure means the prediction is degenerate (left physical bounds, or a line folds back),
-#: not just unphysical in shape: the lab reports them with status ``degenerate`` (non-finite values are
-#: a failure of their own)
-DEGENERACY_CHECKS = ("efficiency_out_of_range", "pressure_ratio_bounded", "line_fold", "flow_bounded")
+#: checks whose failure means the prediction is degenerate (the lines leave physical bounds, or a line
+#: folds back), not just unphysical in shape: the lab reports them with status ``degenerate`` (non-finite
+#: values are a failure of their own). Efficiency leaving (0, 1) on the grid is ``violated``, not
+#: degenerate: at 10 % of the lowest speed most grey-box efficiency laws saturate at their guard (0 or 1),
+#: a §2.8 item-5 defect far outside the map that says nothing about the speed lines; efficiency outside
+#: (0, 1) at judged, measured points still makes that protocol row degenerate (jturbo.lab.judge).
+DEGENERACY_CHECKS = ("pressure_ratio_bounded", "line_fold", "flow_bounded")
 #: Model I grid: the pressure ratios of a line run from 1 to 1 + RATIO_OVERSHOOT (Pi_top(N) - 1)
 RATIO_OVERSHOOT = 1.3
 

@@ -125,4 +125,4 @@ def test_the_fold_check_measures_the_rise_above_the_running_minimum(toy_map):
 
 
 def test_fold_and_bounds_are_degeneracy_checks():
-    assert {"line_fold", "flow_bounded", "pressure_ratio_bounded", "efficiency_out_of_range"} == set(DEGENERACY_CHECKS)
+    assert {"line_fold", "flow_bounded", "pressure_ratio_bounded"} == set(DEGENERACY_CHECKS)
