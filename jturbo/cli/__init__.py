@@ -5,6 +5,15 @@ sets ``handler`` (a function ``args -> exit code``). Adding a command = one modu
 :data:`_COMMANDS`. Errors jturbo raises on purpose (:class:`~jturbo.errors.JturboError`, e.g. a
 malformed map) and file-system errors are printed as ``jturbo: error: <message>`` on stderr with exit
 code 2 and no traceback.
+
+Signals: during a command SIGINT (Ctrl-C) and SIGTERM raise :class:`jturbo.interrupts.Interrupted`;
+the command stops its helper processes and removes its temporary folders on the way out, then
+``jturbo: interrupted (SIGINT)`` is printed (one line, no traceback) and the exit code is 130 (SIGINT)
+or 143 (SIGTERM).
+
+``--json``: the JSON object is the only thing on stdout. For the time of the command file descriptor 1
+points at stderr, so whatever a C library prints (LAPACK's ``** On entry to DLASCL ...``, XLA logs) goes
+to stderr; Python's ``sys.stdout`` writes to a duplicate of the real stdout.
 """
 
 from __future__ import annotations
@@ -49,17 +58,86 @@ def error(message: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as e:  # argparse: --help / --version (0) or a usage error (2, already printed)
-        return e.code if isinstance(e.code, int) else EXIT_ERROR
+    from jturbo.interrupts import Interrupted, handle_signals, signal_name
+
+    with handle_signals():
+        try:
+            parser = build_parser()
+            try:
+                args = parser.parse_args(argv)
+            except SystemExit as e:  # argparse: --help / --version (0) or a usage error (2, already printed)
+                return e.code if isinstance(e.code, int) else EXIT_ERROR
+            restore = _route_native_stdout() if getattr(args, "json", False) else None
+            try:
+                return _run(args)
+            finally:
+                if restore is not None:
+                    restore()
+        except Interrupted as e:
+            return _interrupted(signal_name(e.signum), e.exit_code)
+        except KeyboardInterrupt:  # SIGINT before the handlers were installed, or outside the main thread
+            return _interrupted("SIGINT", 128 + 2)
+
+
+def _run(args) -> int:
+    from jturbo.io.atomic import OutputExistsError
+
     try:
         return int(args.handler(args))
+    except OutputExistsError as e:  # the Python API's message says overwrite=True; here it is --force
+        return error(f"{e.path} already exists (pass --force to replace it)")
     except JturboError as e:
         return error(str(e))
     except OSError as e:  # FileNotFoundError, PermissionError, IsADirectoryError, ...
         return error(_os_message(e))
+
+
+def _interrupted(name: str, code: int) -> int:
+    try:
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    print(f"jturbo: interrupted ({name})", file=sys.stderr)
+    return code
+
+
+def _route_native_stdout():
+    """Point file descriptor 1 at stderr and ``sys.stdout`` at a duplicate of the real stdout (module
+    docstring); return the function that undoes it, or None when ``sys.stdout`` is not fd 1 (e.g. a test
+    capturing it) and nothing was changed."""
+    try:
+        if sys.stdout.fileno() != 1:
+            return None
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (AttributeError, OSError, ValueError):
+        return None
+    try:
+        os.dup2(2, 1)
+    except OSError:
+        os.close(saved)
+        return None
+    old = sys.stdout
+    json_out = os.fdopen(saved, "w", encoding=old.encoding or "utf-8", errors=old.errors or "strict",
+                         newline=None)
+    sys.stdout = json_out
+
+    def restore():
+        try:
+            json_out.flush()
+        except (OSError, ValueError):
+            pass
+        try:
+            os.dup2(saved, 1)
+        except OSError:
+            pass
+        sys.stdout = old
+        try:
+            json_out.close()
+        except (OSError, ValueError):
+            pass
+
+    return restore
 
 
 def console_main() -> None:

@@ -2,9 +2,14 @@
 
 Runs :func:`jturbo.lab.compare` on a map and writes :func:`jturbo.lab.report.write_report` into a NEW
 folder ``DIR``: ``metrics.csv``, ``sanity.csv``, ``residuals.csv``, ``comparison.json``, ``report.md``
-and the PNG figures. Everything is written into a temporary folder beside ``DIR`` first and renamed into
-place at the end, so ``DIR`` either does not exist or is complete. An existing non-empty ``DIR`` is
-refused unless ``--force`` (then it is replaced, again by a rename). Progress goes to stderr (tqdm);
+and the PNG figures, through the shared result-folder writer :mod:`jturbo.io.output_folder`: ``DIR`` is
+checked before any work (not the current folder or a parent of it, not a mount point, new or empty),
+everything is written into a temporary folder beside it and renamed into place at the end (never
+replacing a folder that appeared meanwhile: then the results are kept as ``DIR.jturbo-N`` and the
+command fails saying so), so ``DIR`` either does not exist or is complete. ``--force`` replaces only a
+folder jturbo wrote (its ``.jturbo-output.json`` lists the files) that holds nothing else and none of
+the inputs; anything else is refused and left untouched. SIGINT/SIGTERM stop the helper processes,
+remove the temporary folder and exit 130/143 (:mod:`jturbo.cli`). Progress goes to stderr (tqdm);
 ``--json`` prints one JSON object on stdout::
 
     {"metrics": [{"family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n",
@@ -25,19 +30,22 @@ one process can deadlock on 2 cores (each batched LAPACK kernel waits for work i
 
 ``--workers N`` (N >= 2) instead compares the families, and draws the figures, in a pool of N spawned
 processes while this one waits (:mod:`jturbo.lab.parallel`); every worker imports JAX and traces its
-families' solvers again, so on 2 cores it is slower than the default.
+families' solvers again, so on 2 cores it is slower than the default. N is capped by the usable CPU
+cores and the available memory (about 0.5 GB per worker, :func:`jturbo.lab.parallel.cap_workers`), with
+a warning on stderr.
 
 JAX's persistent compilation cache is enabled (:func:`enable_compilation_cache`): the first run compiles
 (cold), later runs load the compiled solvers from ``~/.cache/jturbo/jax`` (``$JTURBO_JAX_CACHE``
-overrides the folder; ``JTURBO_JAX_CACHE=off`` disables it).
+overrides the folder; ``JTURBO_JAX_CACHE=off`` disables it). A folder that cannot be created or written
+gives one warning and the cache is off (reported as ``compilation cache: off``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shlex
-import shutil
 import sys
 import tempfile
 import time
@@ -58,7 +66,8 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     """Turn on JAX's persistent compilation cache (every compilation is stored, however quick).
 
     Folder: ``path``, else ``$JTURBO_JAX_CACHE``, else ``~/.cache/jturbo/jax`` (``$XDG_CACHE_HOME`` honoured);
-    ``JTURBO_JAX_CACHE=off`` disables it. Returns the folder, or ``None`` when disabled or not writable.
+    ``JTURBO_JAX_CACHE=off`` disables it. Returns the folder, or ``None`` when disabled or not writable
+    (then one warning on stderr, and JAX's configuration is left as it was).
     """
     import jax
 
@@ -68,7 +77,12 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     folder = Path(path or env or default_cache_dir()).expanduser()
     try:
         folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".jturbo-write-test.")  # the folder is writable
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        source = f"${CACHE_ENV}" if path is None and env else "the cache folder"
+        warn(f"compilation cache off: {source} {folder} cannot be written ({e.strerror or e})")
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
@@ -97,7 +111,8 @@ def register(subparsers) -> None:
                    help="fit direction (default auto: Model II where a family has it, else Model I)")
     # required, checked in run() (so that the parser alone can be built and inspected without it)
     p.add_argument("--out", default=None, metavar="DIR", help="new folder to write the results into (required)")
-    p.add_argument("--force", action="store_true", help="replace DIR if it exists and is not empty")
+    p.add_argument("--force", action="store_true",
+                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
     p.add_argument("--json", action="store_true", help="print the metrics and sanity tables as one JSON object")
     p.add_argument("--no-figures", action="store_true", help="write the tables and report without figures")
     p.add_argument("--no-batch", action="store_true", help="fit one split after the other (no vmapped batches)")
@@ -107,29 +122,9 @@ def register(subparsers) -> None:
     p.set_defaults(handler=run)
 
 
-def _check_out(out: Path, force: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise JturboError(f"{out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise JturboError(f"{out} exists and is not empty (pass --force to replace it)")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.exists():
-        parent.mkdir(parents=True)
-
-
-def _move_into_place(tmp: Path, out: Path) -> None:
-    """Rename the finished temporary folder to ``out`` (replacing an existing ``out``: --force)."""
-    if out.exists():
-        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old."))
-        os.replace(out, old / out.name)
-        try:
-            os.replace(tmp, out)
-        except OSError:
-            os.replace(old / out.name, out)  # put the old one back
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, out)
+def command_line() -> str | None:
+    """The command line of this process as a shell would read it (recorded in the results)."""
+    return "jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
 
 
 def run(args) -> int:
@@ -140,33 +135,40 @@ def run(args) -> int:
     if not args.out:
         raise JturboError("compare: --out DIR is required (a new folder for the results)")
     out = Path(args.out)
-    _check_out(out, args.force)
-    cache = enable_compilation_cache()
     workers = args.workers
     if workers < 1:
         raise JturboError(f"--workers must be >= 1, got {workers}")
-    from jturbo.lab.parallel import make_executor, warm_up
+    from jturbo.io.output_folder import output_folder
+    from jturbo.lab.parallel import cap_workers, make_executor, usable_cores, warm_up
 
-    executor = make_executor(workers) if workers > 1 else None
-    # one helper process, started first (it imports while this one reads the map and starts fitting):
-    # it fits families and draws figures beside this one
-    helper = make_executor(1) if executor is None and (os.cpu_count() or 1) >= 2 else None
-    if helper is not None:
-        helper.submit(warm_up)
-    tmp = None
-    try:
+    workers, why = cap_workers(workers)
+    if why is not None:
+        warn(f"--workers {args.workers} capped to {workers} ({why})")
+    path = input_path(args)
+    from jturbo.lab.protocols import resolve_protocols
+
+    resolve_protocols(args.protocols)  # a bad name fails before any work
+    with contextlib.ExitStack() as stack:
+        # exits in reverse order: the helper processes are stopped before the temporary folder goes
+        tmp = stack.enter_context(output_folder(out, force=args.force, inputs=[path], command=command_line()))
+        cache = enable_compilation_cache()
+        executor = make_executor(workers) if workers > 1 else None
+        stack.callback(_stop_on_exit, stack, executor)
+        # one helper process, started first (it imports while this one reads the map and starts fitting):
+        # it fits families and draws figures beside this one
+        helper = make_executor(1) if executor is None and usable_cores() >= 2 else None
+        stack.callback(_stop_on_exit, stack, helper)
+        if helper is not None:
+            helper.submit(warm_up)
+        stack.push(_note_failure(stack))
         from jturbo.io import read_map
         from jturbo.lab.compare import compare
         from jturbo.lab.figures import family_figure_name, figure_names
         from jturbo.lab.parallel import compare_shared
-        from jturbo.lab.protocols import resolve_protocols
         from jturbo.lab.report import write_report
 
-        path = input_path(args)
         m = read_map(path, format=args.format, kind=args.kind)
         warn_all(m)
-        resolve_protocols(args.protocols)  # a bad name fails before any work
-        tmp = Path(tempfile.mkdtemp(dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.tmp."))
         if helper is not None:  # this process and the helper fit families side by side
             c = compare_shared(m, families=args.families, protocols=args.protocols, executor=helper,
                                progress=True, direction=args.direction, batch=not args.no_batch,
@@ -180,18 +182,9 @@ def run(args) -> int:
 
         n_fig = 0 if args.no_figures else len(figure_names(c)) - len(drawn)
         with tqdm(total=n_fig, desc="figures", file=sys.stderr, leave=False, disable=n_fig == 0) as bar:
-            write_report(c, tmp, figures=not args.no_figures, path=str(path),
-                         command="jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None,
+            write_report(c, tmp, figures=not args.no_figures, path=str(path), command=command_line(),
                          progress=lambda name: bar.update(1), executor=executor or helper,
                          share_figures=helper is not None, drawn=drawn)
-        os.chmod(tmp, 0o755 & ~_umask())
-        _move_into_place(tmp, out)
-    finally:
-        for pool in (executor, helper):
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
-        if tmp is not None and tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     for f in c.failures:
         warn(f"FAILED: {f['family']} / {f['protocol']} / {f['what']}: {f['message']}")
     if args.json:
@@ -210,7 +203,19 @@ def run(args) -> int:
     return 0
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def _note_failure(stack):
+    """An exit callback that records on ``stack`` whether the block is left by an exception (then the
+    helper processes are killed rather than waited for)."""
+    def note(exc_type, exc, tb):
+        stack.failed = exc_type is not None
+        return False
+
+    return note
+
+
+def _stop_on_exit(stack, pool) -> None:
+    from jturbo.lab.parallel import stop_executor
+
+    stop_executor(pool, kill=getattr(stack, "failed", True))
+
+

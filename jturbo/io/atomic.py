@@ -19,11 +19,12 @@ from jturbo.errors import JturboError
 
 
 class OutputExistsError(JturboError, FileExistsError):
-    """The output file exists and the caller did not ask to overwrite it."""
+    """The output file exists and the caller did not ask to overwrite it (the command line reports it as
+    "pass --force", :func:`jturbo.cli.main`)."""
 
     def __init__(self, path: Path):
         self.path = path
-        super().__init__(f"{path} already exists (pass overwrite=True, or --force on the command line)")
+        super().__init__(f"{path} already exists (pass overwrite=True to replace it)")
 
 
 def _default_mode() -> int:

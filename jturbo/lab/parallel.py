@@ -36,9 +36,20 @@ from pathlib import Path
 import pandas as pd
 
 
-def _init_worker(cache_dir: str | None):
+def _init_worker(cache_dir: str | None, parent_pid: int | None = None):
     import atexit
+    import signal
 
+    # Ctrl-C reaches the whole process group: the parent handles it and stops the workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        _watch_parent(parent_pid)
+    # tqdm's default lock is a multiprocessing RLock, in a spawned worker a named semaphore registered with
+    # the resource tracker: a worker stopped mid-task (SIGTERM from its parent) would leave it behind and
+    # the tracker warn about a "leaked semaphore" after everything exited. A thread lock is all it needs.
+    from tqdm import tqdm
+
+    tqdm.set_lock(threading.RLock())
     import matplotlib
 
     matplotlib.use("Agg")
@@ -49,6 +60,29 @@ def _init_worker(cache_dir: str | None):
     import jax  # noqa: F401  (its exit handlers are registered before ours, so ours runs first)
 
     atexit.register(_exit_now)
+
+
+#: seconds between two looks of a worker at its parent process
+PARENT_POLL_S = 0.25
+
+
+def _watch_parent(parent_pid: int) -> threading.Thread:
+    """A daemon thread that ends this worker at once when its parent process is gone (killed, even by
+    SIGKILL): otherwise a worker blocked on the pool's pipe would wait forever (it holds the pipe's write
+    end itself, so it never sees end-of-file), holding its memory and the inherited stdout open."""
+    import os
+
+    def watch():
+        import time
+
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(PARENT_POLL_S)
+
+    t = threading.Thread(target=watch, name="jturbo-parent-watch", daemon=True)
+    t.start()
+    return t
 
 
 def _exit_now():
@@ -77,11 +111,88 @@ def current_cache_dir() -> str | None:
 
 
 def make_executor(workers: int) -> ProcessPoolExecutor:
-    """A pool of ``workers`` spawned processes sharing this process' compilation cache."""
+    """A pool of ``workers`` spawned processes sharing this process' compilation cache. Each worker
+    ignores SIGINT (the parent handles it) and exits by itself when this process dies."""
     import multiprocessing as mp
+    import os
 
     return ProcessPoolExecutor(max_workers=int(workers), mp_context=mp.get_context("spawn"),
-                               initializer=_init_worker, initargs=(current_cache_dir(),))
+                               initializer=_init_worker, initargs=(current_cache_dir(), os.getpid()))
+
+
+def stop_executor(executor: ProcessPoolExecutor | None, *, kill: bool = False, timeout_s: float = 5.0) -> None:
+    """Shut ``executor`` down. ``kill=False``: wait for the running tasks (queued ones are cancelled).
+    ``kill=True`` (an error or a signal on the way out): terminate the worker processes now (SIGTERM,
+    then SIGKILL after ``timeout_s``) and wait until they are gone, so that none outlives this process."""
+    if executor is None:
+        return
+    if not kill:
+        executor.shutdown(wait=True, cancel_futures=True)
+        return
+    procs = list((getattr(executor, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.terminate()
+        except (OSError, ValueError, AttributeError):
+            pass
+    for p in procs:
+        try:
+            p.join(timeout_s)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout_s)
+        except (OSError, ValueError, AssertionError, AttributeError):
+            pass
+    try:  # the pool's manager thread sees the dead workers and closes the queues; wait for it, so that
+        # their semaphores are released (else the resource tracker warns of "leaked semaphore objects")
+        executor.shutdown(wait=True, cancel_futures=True)
+    except Exception:  # noqa: BLE001 - a pool whose workers were killed may complain; they are gone
+        pass
+
+
+#: resident memory of one worker process once it has imported JAX and fitted (GT35V, measured ~0.3-0.5 GB)
+WORKER_MEMORY_BYTES = 500 * 1024**2
+
+
+def available_memory_bytes() -> int | None:
+    """``MemAvailable`` of /proc/meminfo (Linux), else free physical pages; None when unknown."""
+    import os
+
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def usable_cores() -> int:
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def cap_workers(requested: int, *, cores: int | None = None, memory_bytes: int | None = -1) -> tuple[int, str | None]:
+    """``(workers, why)``: ``requested`` capped by the usable CPU cores and by the available memory at
+    :data:`WORKER_MEMORY_BYTES` per worker (at least 1); ``why`` says what capped it, None when nothing
+    did. ``cores``/``memory_bytes`` default to this machine's (``memory_bytes=None``: unknown, no cap)."""
+    cores = usable_cores() if cores is None else int(cores)
+    memory = available_memory_bytes() if memory_bytes == -1 else memory_bytes
+    by_memory = None if memory is None else max(1, int(memory // WORKER_MEMORY_BYTES))
+    n = max(1, min(int(requested), cores, by_memory if by_memory is not None else int(requested)))
+    if n >= requested:
+        return int(requested), None
+    mem = "" if memory is None else (f", {memory / 1024**3:.1f} GB available memory at about "
+                                     f"{WORKER_MEMORY_BYTES / 1024**3:.1f} GB per worker")
+    return n, f"{cores} usable CPU core{'s' if cores != 1 else ''}{mem}"
 
 
 def _compare_one(m, family, protocols, options, figure_folder: str | None = None, dpi: float | None = None):
