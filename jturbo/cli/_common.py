@@ -1,4 +1,9 @@
-"""Arguments and helpers shared by the CLI commands (loading the input map, output checks, warnings)."""
+"""Arguments and helpers shared by the CLI commands (loading the input map, output checks, warnings).
+
+Result folders (``--out DIR`` of compare, fit, wiebe, actuator identify) are written by
+:func:`jturbo.io.output_folder.output_folder`; single output files (``plot``, ``convert``) by
+:func:`jturbo.io.atomic.atomic_output` after :func:`prepare_output`.
+"""
 
 from __future__ import annotations
 
@@ -41,6 +46,13 @@ def prepare_output(args) -> Path:
     if out.parent != Path("") and not out.parent.exists():
         out.parent.mkdir(parents=True)
     return check_output_path(out, overwrite=args.force)
+
+
+def command_line() -> str | None:
+    """The command line of this process as a shell would read it (recorded in result folders)."""
+    import shlex
+
+    return "jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
 
 
 def warn(message: str) -> None:

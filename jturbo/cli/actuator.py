@@ -4,14 +4,21 @@ Reads one or several time-series CSV files (channels ``time_s``, ``pwm_pct``, ``
 any of ``p_ambient_Pa``, ``p_tank_Pa``, ``p_actuator_Pa``, ``position_mm``), fits all actuator
 parameters jointly (:func:`jturbo.actuator.identify.identify`), tests whether Dahl hysteresis is needed
 (:func:`jturbo.actuator.identify.hysteresis_test`; if so the Dahl model is fitted as well and becomes
-the result) and writes ``DIR/actuator_identification.json`` plus figures. ``--json`` prints
-``{"converged", "params", "param_std", "rmse", "hysteresis_needed"}``. Exit code 0 when the fit
-converged, 1 when it did not (results are still written), 2 on bad input.
+the result) and writes ``DIR/actuator_identification.json`` plus the figures ``static_maps.png`` and
+``validation_<input>.png`` (one per input, named after its file; inputs of the same file name are told
+apart by their parent folder, then by their position: ``run1/steps.csv run2/steps.csv`` give
+``validation_run1_steps.png`` and ``validation_run2_steps.png``). ``DIR`` is written through the shared
+result-folder writer (:mod:`jturbo.io.output_folder`): checked before the work (new or empty; with
+``--force`` a folder jturbo wrote), written complete or not at all. ``--json`` prints
+``{"converged", "params", "param_std", "rmse", "hysteresis_needed"}`` as strict JSON (a standard error
+that cannot be computed is ``null``, never ``NaN``; the same in the written file). Exit code 0 when the
+fit converged, 1 when it did not (results are still written), 2 on bad input.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -28,9 +35,10 @@ def register(subparsers) -> None:
         description="Fit all actuator parameters jointly to one or several experiments (CSV time series), "
                     "with standard errors, and decide whether Dahl hysteresis is needed.")
     q.add_argument("paths", nargs="+", metavar="DATA.csv", help="time-series CSV files")
-    q.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    q.add_argument("--out", required=True, metavar="DIR", help="new (or empty) folder for the results")
     q.add_argument("--json", action="store_true", help="print the result summary as one JSON object")
-    q.add_argument("--force", action="store_true", help="replace existing output files")
+    q.add_argument("--force", action="store_true",
+                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
     q.add_argument("--output-step", type=float, default=0.005, metavar="S",
                    help="residual sampling step in seconds (default 0.005; inputs are used at full rate)")
     q.add_argument("--max-steps", type=int, default=200, help="Levenberg-Marquardt iteration limit")
@@ -66,71 +74,84 @@ def load_constants(path):
     return REFERENCE_CONSTANTS._replace(**{k: float(v) for k, v in d.items()})
 
 
-def _outputs(out: Path, stems, figures: bool):
-    files = [out / OUT_JSON]
-    if figures:
-        files += [out / "static_maps.png"] + [out / f"validation_{s}.png" for s in stems]
-    return files
+def figure_stems(paths) -> list[str]:
+    """One distinct name per input file for its figure: the file name without extension; where several
+    inputs share it, ``<parent folder>_<stem>``; where those still collide, ``_<position>`` (1-based)."""
+    paths = [Path(p) for p in paths]
+    stems = [p.stem for p in paths]
+    named = [f"{p.resolve().parent.name}_{p.stem}" if stems.count(p.stem) > 1 else p.stem for p in paths]
+    return [f"{n}_{i + 1}" if named.count(n) > 1 else n for i, n in enumerate(named)]
+
+
+def strict_json(obj):
+    """``obj`` with every non-finite float (NaN, inf) replaced by None, so that ``json.dumps`` writes
+    strict JSON (``null``)."""
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    import numpy as np
+
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    return obj
 
 
 def run_identify(args) -> int:
     from jturbo.actuator.identify import hysteresis_test, identify, predict_series
-    from jturbo.io.atomic import OutputExistsError, atomic_write_text
+    from jturbo.cli._common import command_line
+    from jturbo.io.output_folder import output_folder
     from jturbo.io.timeseries import read_actuator_experiment
 
     paths = [Path(p) for p in args.paths]
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(20, "output path is not a folder", str(out))
-    stems = [p.stem for p in paths]
+    stems = figure_stems(paths)
     figures = not args.no_figures
-    if not args.force:
-        for f in _outputs(out, stems, figures):
-            if f.exists():
-                raise OutputExistsError(f)
-    consts = load_constants(args.constants)
-    series = [read_actuator_experiment(p).with_meta(path=str(p)) for p in paths]
-    out.mkdir(parents=True, exist_ok=True)
+    with output_folder(Path(args.out), force=args.force, inputs=paths + [args.constants],
+                       command=command_line()) as tmp:
+        consts = load_constants(args.constants)
+        series = [read_actuator_experiment(p).with_meta(path=str(p)) for p in paths]
 
-    fit = identify(series, output_step_s=args.output_step, max_steps=args.max_steps, consts=consts)
-    final = fit
-    hyst = None
-    if not args.no_hysteresis_test:
-        hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps, consts=consts)
-        if hyst.needed and hyst.fit_with is not None:
-            final = hyst.fit_with
-    summary = {
-        "converged": bool(final.converged),
-        "params": {k: float(v) for k, v in final.params.items()},
-        "param_std": {k: float(v) for k, v in final.param_std.items()},
-        "rmse": {k: float(v) for k, v in final.rmse.items()},
-        "hysteresis_needed": None if hyst is None else bool(hyst.needed),
-    }
-    report = {
-        **summary,
-        "files": [str(p) for p in paths],
-        "constants": consts._asdict(),
-        "synthetic_inputs": [bool(s.is_synthetic) for s in series],
-        "fit": final.to_dict(),
-        "fit_without_dahl": fit.to_dict(),
-        "hysteresis_test": None if hyst is None else hyst.to_dict(),
-    }
-    atomic_write_text(out / OUT_JSON, json.dumps(report, indent=2) + "\n", overwrite=args.force)
-    if figures:
-        from jturbo.actuator.plot import plot_static_maps, plot_validation
-        from jturbo.plot import save_figure
+        fit = identify(series, output_step_s=args.output_step, max_steps=args.max_steps, consts=consts)
+        final = fit
+        hyst = None
+        if not args.no_hysteresis_test:
+            hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps, consts=consts)
+            if hyst.needed and hyst.fit_with is not None:
+                final = hyst.fit_with
+        summary = strict_json({
+            "converged": bool(final.converged),
+            "params": {k: float(v) for k, v in final.params.items()},
+            "param_std": {k: float(v) for k, v in final.param_std.items()},
+            "rmse": {k: float(v) for k, v in final.rmse.items()},
+            "hysteresis_needed": None if hyst is None else bool(hyst.needed),
+        })
+        report = strict_json({
+            **summary,
+            "files": [str(p) for p in paths],
+            "constants": consts._asdict(),
+            "synthetic_inputs": [bool(s.is_synthetic) for s in series],
+            "fit": final.to_dict(),
+            "fit_without_dahl": fit.to_dict(),
+            "hysteresis_test": None if hyst is None else hyst.to_dict(),
+        })
+        (tmp / OUT_JSON).write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        if figures:
+            from jturbo.actuator.plot import plot_static_maps, plot_validation
+            from jturbo.plot import save_figure
 
-        save_figure(plot_static_maps(final.params, consts, synthetic=any(s.is_synthetic for s in series)),
-                    out / "static_maps.png", overwrite=args.force)
-        for s, stem, pt0 in zip(series, stems, final.p_tank0_kPa):
-            sim = predict_series(final.params, s, p_tank0_kPa=pt0, dahl=final.dahl, consts=consts)
-            save_figure(plot_validation(s, sim), out / f"validation_{stem}.png", overwrite=args.force)
+            save_figure(plot_static_maps(final.params, consts, synthetic=any(s.is_synthetic for s in series)),
+                        tmp / "static_maps.png")
+            for s, stem, pt0 in zip(series, stems, final.p_tank0_kPa):
+                sim = predict_series(final.params, s, p_tank0_kPa=pt0, dahl=final.dahl, consts=consts)
+                save_figure(plot_validation(s, sim), tmp / f"validation_{stem}.png")
+    out = Path(args.out)
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary, allow_nan=False))
     else:
+        rmse = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} n/a" for k, v in summary["rmse"].items())
         print(f"wrote {out / OUT_JSON}: converged={summary['converged']}, "
-              f"hysteresis_needed={summary['hysteresis_needed']}, rmse=" +
-              ", ".join(f"{k} {v:.4g}" for k, v in summary["rmse"].items()))
+              f"hysteresis_needed={summary['hysteresis_needed']}, rmse=" + rmse)
     if not final.converged:
         print(f"jturbo: warning: the actuator identification did not converge ({final.termination})",
               file=sys.stderr)

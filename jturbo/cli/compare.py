@@ -45,13 +45,12 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import shlex
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from jturbo.cli._common import add_input_arguments, input_path, warn, warn_all
+from jturbo.cli._common import add_input_arguments, command_line, input_path, warn, warn_all
 from jturbo.errors import JturboError
 
 CACHE_ENV = "JTURBO_JAX_CACHE"
@@ -120,11 +119,6 @@ def register(subparsers) -> None:
                    help="processes to compare families and draw figures in (default 1: this process; "
                         "pays off only with idle cores, see jturbo.lab.parallel)")
     p.set_defaults(handler=run)
-
-
-def command_line() -> str | None:
-    """The command line of this process as a shell would read it (recorded in the results)."""
-    return "jturbo " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
 
 
 def run(args) -> int:

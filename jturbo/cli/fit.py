@@ -10,20 +10,19 @@ under "jturbo fit --json"):
 ``params`` maps each stage (``flow``, ``eff``) to ``{name: value or list}``; ``params["std"]`` mirrors
 that with the standard errors. ``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
 scales and the map name), ``metrics.csv`` and ``fit.png`` (the map with the fitted and two extrapolated
-speed lines) into the new folder DIR, atomically (built in a temporary sibling folder, then renamed;
-DIR must not exist). Exit code 0; 1 if the fit did not converge (results are still printed/written);
-2 for bad input.
+speed lines) into DIR through the shared result-folder writer (:mod:`jturbo.io.output_folder`: DIR is
+checked before the fit, must be new or empty, is written complete or not at all, and ``--force``
+replaces only a folder jturbo wrote). Exit code 0; 1 if the fit did not converge (results are still
+printed/written); 2 for bad input.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +50,8 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="new folder to write params.json, metrics.csv and fit.png into")
+    p.add_argument("--force", action="store_true",
+                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
     p.add_argument("--max-steps", type=int, default=None, help="iteration cap of each least-squares stage")
     p.add_argument("--physics-weight", type=float, default=0.0, metavar="W",
                    help="weight of the physics-informed extrapolation penalties (spec 02 §2.8) on virtual points "
@@ -182,54 +183,49 @@ def fit_figure(result, m):
     return ax.figure
 
 
-def write_out_folder(out: Path, result, metrics: list[dict], m, obj: dict) -> Path:
-    """Write params.json, metrics.csv and fit.png into the new folder ``out`` atomically."""
+def write_out_folder(folder: Path, result, metrics: list[dict], m, obj: dict) -> Path:
+    """Write params.json, metrics.csv and fit.png into ``folder`` (the temporary folder of
+    :func:`jturbo.io.output_folder.output_folder`, which moves it into place)."""
     import matplotlib.pyplot as plt
 
-    out = Path(out)
-    if out.exists():
-        raise JturboError(f"{out} already exists: --out must name a new folder")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+    folder = Path(folder)
+    full = dict(obj, notes=list(result.notes), nominal_scales=list(result.nominal), map=result.map_name)
+    (folder / "params.json").write_text(json.dumps(full, indent=2) + "\n")
+    (folder / "metrics.csv").write_text(metrics_csv(metrics))
+    fig = fit_figure(result, m)
     try:
-        full = dict(obj, notes=list(result.notes), nominal_scales=list(result.nominal), map=result.map_name)
-        (tmp / "params.json").write_text(json.dumps(full, indent=2) + "\n")
-        (tmp / "metrics.csv").write_text(metrics_csv(metrics))
-        fig = fit_figure(result, m)
-        try:
-            fig.savefig(tmp / "fit.png", dpi=120)
-        finally:
-            plt.close(fig)
-        if out.exists():
-            raise JturboError(f"{out} appeared while the results were written: --out must name a new folder")
-        os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
+        fig.savefig(folder / "fit.png", dpi=120)
+    finally:
+        plt.close(fig)
+    return folder
 
 
 def run(args) -> int:
     from jturbo.api import fit, in_map_metrics
+    from jturbo.cli._common import command_line, input_path
+    from jturbo.io.output_folder import output_folder
 
-    if args.out is not None and Path(args.out).exists():
-        raise JturboError(f"{args.out} already exists: --out must name a new folder")
-    m, path = load(args)
-    if not args.json:
-        warn_all(m)
-    options = {} if args.max_steps is None else {"max_steps": args.max_steps}
-    if args.physics_weight != 0.0:
-        options["physics_weight"] = args.physics_weight
-    result = fit(m, family=args.family, direction=args.direction, **options)
-    metrics = in_map_metrics(result, m)
-    obj = result_object(result, metrics)
+    with contextlib.ExitStack() as stack:
+        # the destination is checked (and its temporary folder made) before the map is read and fitted
+        tmp = None if args.out is None else stack.enter_context(
+            output_folder(Path(args.out), force=args.force, inputs=[input_path(args)], command=command_line()))
+        m, path = load(args)
+        if not args.json:
+            warn_all(m)
+        options = {} if args.max_steps is None else {"max_steps": args.max_steps}
+        if args.physics_weight != 0.0:
+            options["physics_weight"] = args.physics_weight
+        result = fit(m, family=args.family, direction=args.direction, **options)
+        metrics = in_map_metrics(result, m)
+        obj = result_object(result, metrics)
+        if tmp is not None:
+            write_out_folder(tmp, result, metrics, m, obj)
     if args.json:
         print(json.dumps(obj))
     else:
         print(format_report(result, metrics, path))
     if args.out is not None:
-        written = write_out_folder(Path(args.out), result, metrics, m, obj)
-        print(f"wrote {written}", file=sys.stderr if args.json else sys.stdout)
+        print(f"wrote {args.out}", file=sys.stderr if args.json else sys.stdout)
     if not result.converged:
         warn(f"the {result.family.name} fit did not converge (see its notes)")
         return EXIT_NOT_CONVERGED

@@ -19,10 +19,12 @@ duration_d). ``rmse_kPa``/``r2``: pressure fit error (target pressure) or, for t
 trace (null otherwise). ``compression_ratio_eff``: fitted (pressure) or the engine file's (burned).
 ``pegging_offset_bar``: the offset added to the measured pressure (fitted, or from pegging detection).
 
-``--out DIR`` (required; must not exist or be empty) receives ``result.json`` (the JSON object plus
-the full fit, analysis summary and energy balance), ``fit.csv`` and the figures ``pressure.png``,
-``logpv.png``, ``heat_release.png``, ``fit.png``. Exit code 0; 1 if the fit did not converge (results
-are still written); 2 for bad input.
+``--out DIR`` (required; new or empty, or with ``--force`` a folder jturbo wrote) receives
+``result.json`` (the JSON object plus the full fit, analysis summary and energy balance), ``fit.csv``
+and the figures ``pressure.png``, ``logpv.png``, ``heat_release.png``, ``fit.png``, through the shared
+result-folder writer (:mod:`jturbo.io.output_folder`): checked before the work, written into a
+temporary sibling and renamed into place, so a failed or killed run leaves no DIR. Exit code 0; 1 if
+the fit did not converge (results are still written); 2 for bad input.
 """
 
 from __future__ import annotations
@@ -55,6 +57,8 @@ def register(subparsers) -> None:
     p.add_argument("--window", nargs=2, type=float, metavar=("DEG0", "DEG1"), default=None,
                    help="fit window in deg ATDC (default IVC...EVO, else -120...120)")
     p.add_argument("--out", metavar="DIR", help="folder for result.json, fit.csv and figures, required")
+    p.add_argument("--force", action="store_true",
+                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
     p.set_defaults(handler=run)
 
@@ -75,15 +79,13 @@ def _window(args, trace) -> tuple[float, float]:
     return lo, hi
 
 
-def _prepare_out(out: Path) -> Path:
-    if out.exists():
-        if not out.is_dir():
-            raise JturboError(f"--out {out}: exists and is not a folder")
-        if any(out.iterdir()):
-            raise JturboError(f"--out {out}: folder is not empty (give a new or empty folder)")
-    else:
-        out.mkdir(parents=True)
-    return out
+def _prepare_out(args):
+    """The result-folder writer for ``--out`` (:func:`jturbo.io.output_folder.output_folder`): checks DIR
+    now, yields the temporary folder, moves it into place at the end."""
+    from jturbo.cli._common import command_line
+    from jturbo.io.output_folder import output_folder
+
+    return output_folder(Path(args.out), force=args.force, inputs=[args.path, args.engine], command=command_line())
 
 
 def _num(x):
@@ -94,20 +96,32 @@ def run(args) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
+    for value, what in ((args.path, "PATH (the pressure trace)"), (args.engine, "--engine ENGINE.csv"),
+                        (args.out, "--out DIR")):
+        if not value:
+            raise JturboError(f"wiebe: {what} is required")
+    with _prepare_out(args) as tmp:  # DIR checked now; complete or nothing at the end
+        converged, obj, extra = _identify(args, tmp)
+    out = Path(args.out)
+    if args.json:
+        print(json.dumps({k: obj[k] for k in JSON_KEYS}))
+    else:
+        print(_report(obj, extra, converged, out))
+    return 0 if converged else EXIT_NOT_CONVERGED
+
+
+def _identify(args, out: Path):
+    """The work of :func:`run`, its files written into the (temporary) folder ``out``;
+    returns ``(converged, obj, extra)``."""
     from jturbo.combustion import heat_release as hr
     from jturbo.combustion import plot as cplot
     from jturbo.combustion.fit import fit_burned_fraction, fit_pressure, wiebe_to_dict
     from jturbo.io.traces import read_engine, read_trace
 
-    for value, what in ((args.path, "PATH (the pressure trace)"), (args.engine, "--engine ENGINE.csv"),
-                        (args.out, "--out DIR")):
-        if not value:
-            raise JturboError(f"wiebe: {what} is required")
     engine = read_engine(args.engine)
     trace = read_trace(args.path, engine=engine)
     if trace.cycle is not None:
         trace = trace.mean_cycle()
-    out = _prepare_out(Path(args.out))
     window = _window(args, trace)
     analysis = hr.analyze_trace(trace, peg="auto")
     peg = analysis.pegging.applied.offset_Pa if analysis.pegging is not None and analysis.pegging.detected else 0.0
@@ -136,11 +150,7 @@ def run(args) -> int:
         table = np.column_stack([fit.theta_deg, fit.y, fit.y_fit])
         header = "crank_angle_deg,burned_fraction,burned_fraction_fit"
     _write(out, obj, extra, table, header, trace, analysis, fit, args.target, cplot)
-    if args.json:
-        print(json.dumps({k: obj[k] for k in JSON_KEYS}))
-    else:
-        print(_report(obj, extra, converged, out))
-    return 0 if converged else EXIT_NOT_CONVERGED
+    return converged, obj, extra
 
 
 def _write(out, obj, extra, table, header, trace, analysis, fit, target, cplot) -> None:
@@ -155,8 +165,11 @@ def _write(out, obj, extra, table, header, trace, analysis, fit, target, cplot) 
         "heat_release.png": cplot.plot_heat_release(analysis, wiebe_fit=fit),
     }
     figs["fit.png"] = (cplot.plot_pressure_fit(fit)[0] if target == "pressure" else cplot.plot_burn_fit(fit))
+    import matplotlib.pyplot as plt
+
     for name, ax in figs.items():
         ax.figure.savefig(out / name, dpi=120)
+        plt.close(ax.figure)
 
 
 def _default(o):
