@@ -295,7 +295,11 @@ def _commit(tmp: Path, dest: Destination, *, force: bool, inputs, option: str, c
     try:  # the conditions again, as they are now
         now = check_destination(out, force=force, inputs=inputs, option=option)
     except OutputFolderError as e:
-        raise _raced(tmp, out, f"changed while jturbo was running ({e})") from None
+        if dest.state == "new":
+            why = f"appeared while jturbo was running (another run with the same {option}?)"
+        else:
+            why = f"changed while jturbo was running ({str(e).removeprefix(f'{option} {out}: ')})"
+        raise _raced(tmp, out, why) from None
     if now.state != "jturbo":
         try:
             if now.state == "empty":

@@ -107,10 +107,12 @@ def test_refuses_a_non_empty_folder_without_force(tmp_path):
     assert (out / "keep.txt").read_text() == "mine" and [p.name for p in out.iterdir()] == ["keep.txt"]
 
 
-def test_force_replaces_the_folder_atomically(full, tmp_path):
+def test_force_replaces_the_folder_atomically(tmp_path):
+    from jturbo.io.output_folder import output_folder
+
     out = tmp_path / "again"
-    out.mkdir()
-    (out / "old.txt").write_text("old")
+    with output_folder(out, command="an earlier jturbo run") as earlier:  # --force replaces only these
+        (earlier / "old.txt").write_text("old")
     code, stdout, stderr = run_cli(["compare", str(GT35V), "--out", str(out), "--families", "canova",
                                     "--protocols", "in_map,drop_lowest", "--no-figures", "--force"])
     assert code == 0, stderr

@@ -70,7 +70,7 @@ def test_fit_out_writes_a_new_folder_atomically(capsys, tmp_path):
     out_dir = tmp_path / "res" / "jk"
     code, out, err = run(capsys, "fit", GT35V, "--family", "jensen_kristensen", "--out", out_dir)
     assert code == 0, err
-    assert sorted(p.name for p in out_dir.iterdir()) == ["fit.png", "metrics.csv", "params.json"]
+    assert sorted(p.name for p in out_dir.iterdir()) == [".jturbo-output.json", "fit.png", "metrics.csv", "params.json"]
     params = json.loads((out_dir / "params.json").read_text())
     assert params["family"] == "jensen_kristensen" and "notes" in params and params["nominal_scales"] == []
     rows = list(csv.DictReader((out_dir / "metrics.csv").open()))
@@ -79,7 +79,7 @@ def test_fit_out_writes_a_new_folder_atomically(capsys, tmp_path):
     assert (out_dir / "fit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not [p for p in out_dir.parent.iterdir() if p.name.startswith(".")]  # no temporary left
     code, _, err = run(capsys, "fit", GT35V, "--family", "jensen_kristensen", "--out", out_dir)
-    assert code == 2 and "already exists" in err and "Traceback" not in err
+    assert code == 2 and "exists and is not empty" in err and "Traceback" not in err
 
 
 @pytest.mark.parametrize("argv, message", [
