@@ -14,6 +14,7 @@ nothing and Python's defaults apply.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -56,11 +57,14 @@ def _handler(signum, frame):
 def _unraisable(hook):
     """A ``sys.unraisablehook``: Python runs signal handlers also inside garbage-collector callbacks and
     finalizers (JAX registers one), where a raised exception is printed and dropped. An
-    :class:`Interrupted` dropped there is not lost: the signal is sent again and raised at the next
+    :class:`Interrupted` dropped there is not lost: a moment later (from a timer thread, so that the
+    handler does not run inside this hook again) the signal is sent again and raised at the next
     ordinary point of the main thread; nothing is printed."""
     def unraisable(u):
         if isinstance(u.exc_value, Interrupted):
-            signal.raise_signal(u.exc_value.signum)
+            t = threading.Timer(0.02, os.kill, (os.getpid(), u.exc_value.signum))
+            t.daemon = True
+            t.start()
             return
         hook(u)
 
@@ -70,7 +74,8 @@ def _unraisable(hook):
 @contextmanager
 def handle_signals() -> Iterator[bool]:
     """Within the block SIGINT and SIGTERM raise :class:`Interrupted` (main thread only; elsewhere the
-    block changes nothing and yields False). The previous handlers are restored at the end."""
+    block changes nothing and yields False). A signal ignored on entry (``nohup``, a background job of
+    a shell without job control) stays ignored. The previous handlers are restored at the end."""
     if threading.current_thread() is not threading.main_thread():
         yield False
         return
@@ -78,7 +83,8 @@ def handle_signals() -> Iterator[bool]:
     old_hook = sys.unraisablehook
     sys.unraisablehook = _unraisable(old_hook)
     for s in SIGNALS:
-        signal.signal(s, _handler)
+        if old[s] is not signal.SIG_IGN:  # ignored on entry (nohup, a background job): stays ignored
+            signal.signal(s, _handler)
     try:
         yield True
     finally:

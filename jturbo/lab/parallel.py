@@ -23,6 +23,12 @@ A unit of work is one family, or a family that fits other compared families insi
 (:mod:`jturbo.compressor.memo`). Families passed as objects must be picklable and importable in the
 workers for :func:`compare_parallel` (registry families are passed by name); :func:`compare_shared`
 fits them in this process.
+
+Process hygiene: every worker ignores SIGINT (Ctrl-C reaches the whole process group; the parent
+handles it), watches its parent and exits at once when the parent is gone (even after SIGKILL), and uses
+a thread lock for tqdm (no named semaphore to leak). :func:`stop_executor` with ``kill=True`` (an error
+or a signal on the way out) terminates the workers and waits until they are gone. ``--workers`` is
+capped by :func:`cap_workers` (usable cores, available memory).
 """
 
 from __future__ import annotations

@@ -38,9 +38,17 @@ def env():
     return e
 
 
+def default_signals():
+    """In the child before exec: SIGINT/SIGTERM at their defaults (a shell may start this test run with
+    SIGINT ignored, and an ignored signal stays ignored, in jturbo as in Python)."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def start(argv, cwd) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "jturbo", *map(str, argv)], cwd=cwd, env=env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_signals)
 
 
 def wait_for_helper(proc: subprocess.Popen, timeout_s: float = 60.0) -> list[psutil.Process]:
