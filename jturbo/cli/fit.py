@@ -7,8 +7,12 @@ under "jturbo fit --json"):
     {"family", "direction", "converged", "params", "metrics": [{"output", "mean_pct", "std_pct",
      "rms_pct", "max_pct", "n"}]}
 
-``params`` maps each stage (``flow``, ``eff``) to ``{name: value or list}``; ``params["std"]`` mirrors
-that with the standard errors. ``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
+``params`` maps each stage (``flow``, ``eff``) to ``{name: value or list}`` (nested dicts for families
+built from others, e.g. ``hybrid``); ``params["std"]`` mirrors that with the standard errors. Values
+that are not determined are ``null``: every efficiency parameter (and its std) of a fit to a map without
+efficiency data, and non-finite values. The text report names nested parameters with dots
+(``flow.trend.canova.k1[0]``), summarises long arrays (a data-driven family's stored points) in one row,
+and prints ``eff.*  not fitted (the map has no efficiency)`` instead of unfitted efficiency parameters. ``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
 scales and the map name), ``metrics.csv`` and ``fit.png`` (the map with the fitted and two extrapolated
 speed lines) into the new folder DIR, atomically (built in a temporary sibling folder, then renamed;
 DIR must not exist). Exit code 0; 1 if the fit did not converge (results are still printed/written);
@@ -69,17 +73,94 @@ def _finite(x: float):
     return float(x) if np.isfinite(x) else None
 
 
+def _nulls(tree):
+    """``tree`` (as from :func:`_tolist`) with every value replaced by ``None`` (same names and lengths)."""
+    if isinstance(tree, dict):
+        return {k: _nulls(v) for k, v in tree.items()}
+    return [None] * len(tree) if isinstance(tree, list) else None
+
+
+def unfitted_efficiency_reason(result) -> str | None:
+    """Why the fit has no efficiency parameters (``None`` when it has them): the family does not
+    predict efficiency, or the map has no efficiency data."""
+    if getattr(result, "has_efficiency", True):
+        return None
+    if not getattr(result.family, "predicts_efficiency", True):
+        return "the family does not predict efficiency"
+    return "the map has no efficiency"
+
+
 def result_object(result, metrics: list[dict]) -> dict:
-    """The ``--json`` object (see module docstring)."""
+    """The ``--json`` object (see module docstring). Efficiency parameters the fit did not determine
+    (a map without efficiency data, or a family without an efficiency model) are ``null``, and so are
+    their standard errors."""
     params = _tolist(result.params)
-    std = result.param_std if getattr(result, "param_std", None) is not None else {}
-    params["std"] = _tolist(std)
+    std = _tolist(result.param_std) if getattr(result, "param_std", None) is not None else {}
+    fitted = unfitted_efficiency_reason(result) is None
+    if not fitted:
+        if "eff" in params:
+            params["eff"] = _nulls(params["eff"])
+        if "eff" in std:
+            std["eff"] = _nulls(std["eff"])
+    params["std"] = std
     return {"family": result.family.name, "direction": result.direction, "converged": bool(result.converged),
-            "params": params, "metrics": [{k: mt[k] for k in METRIC_KEYS} for mt in metrics]}
+            "params": params,
+            "metrics": [{k: mt[k] for k in METRIC_KEYS} for mt in metrics]}
 
 
 def _fmt(x) -> str:
     return "-" if x is None else f"{x:.6g}"
+
+
+#: parameter arrays longer than this are summarised in the text report in one row (the values: --json)
+REPORT_MAX_VALUES = 12
+
+
+def _flat(tree, prefix: str = ""):
+    """``(dotted name, value or list)`` for every leaf of a nested parameter dict (``flow.trend.canova.k1``)."""
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            yield from _flat(v, f"{prefix}.{k}" if prefix else str(k))
+    else:
+        yield prefix, tree
+
+
+def _lookup(tree, name: str):
+    for k in name.split("."):
+        if not isinstance(tree, dict) or k not in tree:
+            return None
+        tree = tree[k]
+    return tree
+
+
+def parameter_rows(result) -> list[tuple[str, str, str]]:
+    """``(parameter, value, std)`` rows of the text report: every leaf of the (nested) parameter dict;
+    arrays of more than :data:`REPORT_MAX_VALUES` values (e.g. the stored points of a data-driven family)
+    as one row with their count and range; efficiency parameters the fit did not determine as one row
+    ``eff.*  not fitted (the map has no efficiency)``."""
+    params = _tolist(result.params)
+    std = _tolist(result.param_std) if getattr(result, "param_std", None) is not None else {}
+    why = unfitted_efficiency_reason(result)
+    rows = []
+    for name, val in _flat(params):
+        if why is not None and name.split(".")[0] == "eff":
+            continue
+        sd = _lookup(std, name)
+        if isinstance(val, list) and len(val) > REPORT_MAX_VALUES:
+            fin = [v for v in val if v is not None]
+            rng = f"{min(fin):.6g} .. {max(fin):.6g}" if fin else "no finite value"
+            rows.append((name, f"{len(val)} values, {rng}", "-"))
+            continue
+        vals = val if isinstance(val, list) else [val]
+        if not isinstance(sd, list) or len(sd) != len(vals):
+            sd = [None if isinstance(sd, (list, dict)) else sd] * len(vals)
+        sds = sd
+        for i, (v, s) in enumerate(zip(vals, sds)):
+            label = name + (f"[{i}]" if isinstance(val, list) else "")
+            rows.append((label, _fmt(v), _fmt(s)))
+    if why is not None and "eff" in params:
+        rows.append(("eff.*", f"not fitted ({why})", "-"))
+    return rows
 
 
 def format_report(result, metrics: list[dict], path) -> str:
@@ -87,22 +168,10 @@ def format_report(result, metrics: list[dict], path) -> str:
            f"family     {result.family.name}",
            f"direction  Model {result.direction}",
            f"converged  {'yes' if result.converged else 'NO'}", ""]
-    params = _tolist(result.params)
-    std = _tolist(result.param_std) if getattr(result, "param_std", None) is not None else {}
-    rows = []
-    for stage, group in params.items():
-        for name, val in group.items():
-            vals = val if isinstance(val, list) else [val]
-            sds = std.get(stage, {}).get(name, [None] * len(vals))
-            sds = sds if isinstance(sds, list) else [sds]
-            for i, (v, s) in enumerate(zip(vals, sds)):
-                label = f"{stage}.{name}" + (f"[{i}]" if isinstance(val, list) else "")
-                rows.append((label, _fmt(v), _fmt(s)))
-    if not getattr(result, "has_efficiency", True):
-        rows = [r for r in rows if not r[0].startswith("eff.")]
+    rows = parameter_rows(result)
     w = [max(len(r[j]) for r in rows + [("parameter", "value", "std")]) for j in range(3)]
     out.append("  ".join(h.ljust(x) for h, x in zip(("parameter", "value", "std"), w)).rstrip())
-    out += ["  ".join((r[0].ljust(w[0]), r[1].rjust(w[1]), r[2].rjust(w[2]))) for r in rows]
+    out += ["  ".join((r[0].ljust(w[0]), r[1].rjust(w[1]), r[2].rjust(w[2]))).rstrip() for r in rows]
     out.append("")
     head = ("output", "n", "mean", "std", "rms", "max", "unit")
     table = [head] + [(mt["output"], str(mt["n"]), f"{mt['mean_pct']:+.3f}", f"{mt['std_pct']:.3f}",
