@@ -211,6 +211,24 @@ def _evaluate(fn, *arrays):
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
 
 
+def is_traced(*arrays) -> bool:
+    """Whether any input is a JAX tracer (the call happens inside ``jax.jit``, ``grad``, ``vmap``, ...)."""
+    return any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves(arrays))
+
+
+def traced_call(fn, fixed: tuple, *arrays):
+    """``fn(*fixed, *point)`` at every point of the broadcast ``arrays``, as a JAX expression of the same
+    shape (``jax.vmap`` over the flattened points): the predict methods' path for traced inputs, so that a
+    user can ``jax.jit``, ``jax.grad`` and ``jax.vmap`` through a fitted model. Differentiable in the
+    inputs wherever the family's pure predict function is."""
+    arrays = jnp.broadcast_arrays(*(jnp.asarray(a, float) for a in arrays))
+    shape = arrays[0].shape
+    flat = [a.reshape(-1) for a in arrays]
+    in_axes = (None,) * len(fixed) + (0,) * len(flat)
+    out = jax.vmap(fn, in_axes=in_axes)(*fixed, *flat)
+    return jax.tree_util.tree_map(lambda o: o.reshape(shape), out)
+
+
 @dataclass
 class CompressorFit:
     """A fitted compressor family: parameters, fit diagnostics and vectorised predictions.
@@ -251,6 +269,8 @@ class CompressorFit:
         return all(bool(np.all(r.converged)) for r in self.results.values())
 
     def _call(self, method, speed, x):
+        if is_traced(speed, x):  # inside the caller's jax.jit / grad / vmap: a traceable JAX expression
+            return traced_call(getattr(self.family, method), (self.params, self.scales), speed, x)
         # numpy for the broadcasting and padding: eager jnp ops would compile once per input shape
         speed, x = np.broadcast_arrays(np.asarray(speed, float), np.asarray(x, float))
         shape = speed.shape
@@ -260,13 +280,19 @@ class CompressorFit:
         out = _evaluate(lambda s, q: fn(self.params, self.scales, s, q), speed.ravel(), x.ravel())
         return np.asarray(out).reshape(shape)
 
+    # The predict methods take arrays (broadcast together) in the map's units and return numpy arrays of
+    # that shape; called with JAX tracers (inside jax.jit / grad / vmap) they return a JAX expression
+    # instead, differentiable in speed and flow / pressure ratio (the project's differentiable maps).
     def predict_pressure_ratio(self, speed, mass_flow) -> np.ndarray:
+        """Model II: pressure ratio at (corrected speed [map unit], corrected flow [kg/s])."""
         return self._call("pressure_ratio", speed, mass_flow)
 
     def predict_mass_flow(self, speed, pressure_ratio) -> np.ndarray:
+        """Model I: corrected flow [kg/s] at (corrected speed [map unit], pressure ratio)."""
         return self._call("mass_flow", speed, pressure_ratio)
 
     def predict_efficiency(self, speed, mass_flow) -> np.ndarray:
+        """Isentropic efficiency [-] at (corrected speed [map unit], corrected flow [kg/s])."""
         if not self.has_efficiency:
             why = ("the family does not predict efficiency" if not self.family.predicts_efficiency
                    else "the map it was fitted to has no efficiency data")
@@ -274,6 +300,8 @@ class CompressorFit:
         return self._call("efficiency", speed, mass_flow)
 
     def flow_limits(self, speed) -> tuple[np.ndarray, np.ndarray]:
+        if is_traced(speed):
+            return traced_call(self.family.flow_limits, (self.params, self.scales), jnp.atleast_1d(speed).ravel())
         speed = np.atleast_1d(np.asarray(speed, float)).ravel()
         if speed.size == 0:
             return np.zeros(0), np.zeros(0)
@@ -313,6 +341,13 @@ class CompressorFit:
 
 
 # ---- the default joint fit --------------------------------------------------------------------------
+def map_has_efficiency(m: CompressorMap) -> bool:
+    """Whether a map has efficiency data to fit: an efficiency column with at least one value > 0 (0 marks
+    padding rows without a measured efficiency). Families fit their efficiency parameters only then, and
+    record it in :attr:`CompressorFit.efficiency_fitted`."""
+    return m.efficiency is not None and bool(np.any(np.asarray(m.efficiency, float) > 0))
+
+
 def map_arrays(m: CompressorMap) -> dict:
     """The per-point arrays a residual needs, as a pytree of float arrays."""
     eff = m.efficiency if m.efficiency is not None else np.zeros(m.n_points)
@@ -377,7 +412,8 @@ def fit_joint(family: AbstractCompressorFamily, m: CompressorMap, direction: str
                              transform=tr["flow"], max_steps=max_steps, **lsq_options)
     params = {"flow": res_flow.params, "eff": p0["eff"]}
     results = {"flow": res_flow}
-    if family.predicts_efficiency and m.efficiency is not None:
+    eff_fitted = bool(family.predicts_efficiency and map_has_efficiency(m))
+    if eff_fitted:
         data_e = dict(data)
         data_e["flow_params"] = res_flow.params
         del data_e["eff_params"]
@@ -385,7 +421,8 @@ def fit_joint(family: AbstractCompressorFamily, m: CompressorMap, direction: str
                                 max_steps=max_steps, **lsq_options)
         params["eff"] = res_eff.params
         results["efficiency"] = res_eff
-    fit = CompressorFit(family, params, scales, direction, results, nominal, map_name=m.meta.name)
+    fit = CompressorFit(family, params, scales, direction, results, nominal, map_name=m.meta.name,
+                        efficiency_fitted=eff_fitted)
     if nominal:
         fit.notes.append("nominal scales used (map lacks them): " + ", ".join(nominal))
     return fit

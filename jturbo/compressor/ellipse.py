@@ -90,7 +90,7 @@ from jax.flatten_util import ravel_pytree
 from jturbo.compressor import euler_work
 from jturbo.compressor._fitutil import (HOLD_WEIGHT, WEAK_PRIOR_WEIGHT, bucket, pad_points, point_mask, prior_rows,
                                        with_data_dof)
-from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
+from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError, map_has_efficiency
 from jturbo.compressor.lines import choke_points, surge_points, zero_slope_points
 from jturbo.compressor.reduced import (head_from_pressure_ratio, mass_flow_from_reduced, reduced_flow,
                                        reduced_speed)
@@ -576,14 +576,16 @@ def _fit_staged(family: "Ellipse", m: CompressorMap, direction: str, *, max_step
     flow = jax.tree_util.tree_map(np.asarray, res.params)
     params = {"flow": flow, "eff": euler_work.init_params(m, scales)}
     results = {"flow": res}
-    if m.efficiency is not None:
+    eff_fitted = map_has_efficiency(m)
+    if eff_fitted:
         pi_model = _pi_points(flow, scales, data["n"], data["q"])
         h_model = np.asarray(head_from_pressure_ratio(scales, np.maximum(np.asarray(pi_model), 0.0)))[:npt]
         res_e = euler_work.fit_efficiency(m, scales, h_model, family.eta_floor, max_steps=max_steps,
                                           **lsq_options)
         params["eff"] = jax.tree_util.tree_map(np.asarray, res_e.params)
         results["efficiency"] = res_e
-    fit = CompressorFit(family, params, scales, direction, results, nominal, notes, map_name=m.meta.name)
+    fit = CompressorFit(family, params, scales, direction, results, nominal, notes, map_name=m.meta.name,
+                        efficiency_fitted=eff_fitted)
     if nominal:
         fit.notes.append("nominal scales used (map lacks them): " + ", ".join(nominal))
     if family.objective == "odr":

@@ -64,7 +64,7 @@ from jax.flatten_util import ravel_pytree
 from jturbo.compressor import euler_work
 from jturbo.compressor._fitutil import (HOLD_WEIGHT, WEAK_PRIOR_WEIGHT, bucket, pad_points, point_mask, prior_rows,
                                        with_data_dof)
-from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
+from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError, map_has_efficiency
 from jturbo.compressor.lines import choke_points, zero_slope_points
 from jturbo.compressor.reduced import (head_from_pressure_ratio, mass_flow_from_reduced, reduced_flow,
                                        reduced_speed)
@@ -231,14 +231,16 @@ class ZSLM(AbstractCompressorFamily):
         flow = jax.tree_util.tree_map(jnp.asarray, res.params)
         params = {"flow": flow, "eff": p0["eff"]}
         results = {"flow": res}
-        if m.efficiency is not None:
+        eff_fitted = map_has_efficiency(m)
+        if eff_fitted:
             pi_model = _pi_points(flow, scales, data["n"], data["q"])
             h_model = np.asarray(head_from_pressure_ratio(scales, pi_model))[:npt]
             res_e = euler_work.fit_efficiency(m, scales, h_model, self.eta_floor, max_steps=max_steps,
                                               **lsq_options)
             params["eff"] = jax.tree_util.tree_map(jnp.asarray, res_e.params)
             results["efficiency"] = res_e
-        fit = CompressorFit(self, params, scales, direction, results, nominal, map_name=m.meta.name)
+        fit = CompressorFit(self, params, scales, direction, results, nominal, map_name=m.meta.name,
+                            efficiency_fitted=eff_fitted)
         if nominal:
             fit.notes.append("nominal scales used (map lacks them): " + ", ".join(nominal))
         fit.notes.append("ZSLM speed lines are monotone: measured positive-slope (surge-side) segments are "

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.compressor.base import FamilyError
+from jturbo.compressor.base import FamilyError, is_traced, traced_call
 from jturbo.maps import TurbineMap
 from jturbo.turbine import efficiency as te
 from jturbo.turbine import scales as sc
@@ -264,15 +264,30 @@ class TurbineFit:
                  jnp.asarray(_pad(v, size)))
         return np.asarray(out)[:n].reshape(shape)
 
+    def _traced(self, method, speed, ratio, vane):
+        """The prediction as a JAX expression (inputs traced by the caller's jax.jit / grad / vmap)."""
+        if vane is None:
+            self._vane(None, ())  # a VGT fit needs the vane position
+            vane = float(self.vanes[0])
+        return traced_call(getattr(self.family, method), (self.params, self.scales), speed, ratio, vane)
+
+    # predict_mass_flow / predict_efficiency return numpy arrays of the broadcast input shape; called with
+    # JAX tracers (inside jax.jit / grad / vmap) they return a JAX expression instead, differentiable in
+    # speed and expansion ratio.
     def predict_mass_flow(self, speed, expansion_ratio, vane=None) -> np.ndarray:
         """Flow [map flow unit] at map speed and expansion ratio (and vane position for a VGT)."""
+        if is_traced(speed, expansion_ratio, vane):
+            return self._traced("mass_flow", speed, expansion_ratio, vane)
         return self._call(_predictor(self.family, "mass_flow"), speed, expansion_ratio, vane)
 
     def predict_efficiency(self, speed, expansion_ratio, vane=None) -> np.ndarray:
+        """Efficiency [-] at map speed and expansion ratio (and vane position for a VGT)."""
         if not self.has_efficiency:
             why = ("the family does not predict efficiency" if not self.family.predicts_efficiency
                    else "the map it was fitted to has no efficiency data")
             raise FamilyError(f"this '{self.family.name}' fit has no efficiency model: {why}")
+        if is_traced(speed, expansion_ratio, vane):
+            return self._traced("efficiency", speed, expansion_ratio, vane)
         return self._call(_predictor(self.family, "efficiency"), speed, expansion_ratio, vane)
 
     def predict_slope(self, what: str, speed, expansion_ratio, vane=None) -> np.ndarray:
