@@ -225,7 +225,7 @@ def fit_figure(result, m):
             pr = np.linspace(float(r.min()), float(r.max()), 80)
             fitted.append((float(s), result.predict_mass_flow(np.full_like(pr, float(s)), pr), pr))
         plot_speed_lines(ax, fitted, unit=unit, label=False)
-        ax.legend(loc="upper left", fontsize=6.5, framealpha=0.9)
+        _one_entry_per_kind(ax, [_fit_handle(result)])
     else:
         ax = plot_compressor_map(m, efficiency_contours=m.efficiency is not None)
         fitted = []
@@ -240,15 +240,28 @@ def fit_figure(result, m):
         for f in (0.5, 0.25):
             ln = result.speed_line(f * low, n=80, flow_max=qmax)
             extra.append((f * low, ln["mass_flow"], ln["pressure_ratio"]))
-        plot_speed_lines(ax, extra, unit=unit, extrapolated=True)
-        handles, labels = ax.get_legend_handles_labels()
-        from matplotlib.lines import Line2D
-
-        handles.append(Line2D([], [], color=ax.lines[-3].get_color() if len(ax.lines) >= 3 else "C0",
-                              label=f"{result.family.name} fit"))
-        ax.legend(handles=handles, loc="upper left", fontsize=6.5, framealpha=0.9)
+        extra_lines = plot_speed_lines(ax, extra, unit=unit, extrapolated=True)
+        _one_entry_per_kind(ax, [_fit_handle(result)] + extra_lines)
     ax.set_title(f"{ax.get_title()}\n{result.family.name} fit (Model {result.direction})", fontsize=9)
     return ax.figure
+
+
+def _fit_handle(result):
+    """Legend entry of the fitted speed lines (the style :func:`jturbo.plot.plot_speed_lines` draws them in)."""
+    from matplotlib.lines import Line2D
+
+    from jturbo.plot import CURVE_STYLE
+
+    return Line2D([], [], **{k: v for k, v in CURVE_STYLE.items() if k != "zorder"},
+                  label=f"{result.family.name} fit at the mapped speeds")
+
+
+def _one_entry_per_kind(ax, extra: list) -> None:
+    """The legend of :func:`jturbo.plot.plot_compressor_map` (one entry per kind of artist: measured
+    points, islands, peak, surge and choke lines) plus ``extra`` — not one entry per measured line."""
+    legend = ax.get_legend()
+    handles = list(getattr(legend, "legend_handles", None) or getattr(legend, "legendHandles", [])) if legend else []
+    ax.legend(handles=handles + list(extra), loc="upper left", fontsize=6.5, framealpha=0.9)
 
 
 def write_out_folder(out: Path, result, metrics: list[dict], m, obj: dict) -> Path:

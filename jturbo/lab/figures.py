@@ -93,11 +93,19 @@ def _failure_text(c, family: str) -> str:
     return "the fitted model could not be evaluated"
 
 
-def fitted_islands(ax, Q, R, E, levels, *, labels: bool = True) -> bool:
+#: opacity of the fitted efficiency islands outside the measured map, relative to inside (the model is
+#: extrapolated there: same colours, faded, over the map's grey hatched background)
+OUTSIDE_ISLAND_FADE = 0.3
+
+
+def fitted_islands(ax, Q, R, E, levels, *, labels: bool = True, inside=None) -> bool:
     """Filled efficiency bands from ``levels[0]`` up (nothing is filled below the lowest level, so the
-    islands end on a smooth contour, not on grid cells) and labelled contour lines. Returns whether
-    anything was drawn."""
+    islands end on a smooth contour, not on grid cells) and labelled contour lines. With ``inside`` (a
+    closed (k, 2) polygon of flow and pressure ratio: the measured map, :func:`jturbo.plot.measured_envelope`)
+    the islands are drawn at full strength only inside it and faded (:data:`OUTSIDE_ISLAND_FADE`, thin
+    unlabelled contours) outside, where the model is extrapolated. Returns whether anything was drawn."""
     import matplotlib
+    from matplotlib.patches import Polygon
 
     E = np.ma.masked_invalid(E)
     hi = float(E.max())
@@ -108,14 +116,40 @@ def fitted_islands(ax, Q, R, E, levels, *, labels: bool = True) -> bool:
     cmap = matplotlib.colormaps[jplot.EFFICIENCY_CMAP]
     fill = np.append(levels, max(hi, levels[-1]) + 1e-9)
     norm = matplotlib.colors.Normalize(levels[0], fill[-1])
+    sets = []
+    clip = None
+    if inside is not None:
+        clip = Polygon(np.asarray(inside, float), closed=True, facecolor="none", edgecolor="none",
+                       transform=ax.transData)
+        sets.append(ax.contourf(Q, R, E, levels=fill, cmap=cmap, norm=norm,
+                                alpha=OUTSIDE_ISLAND_FADE * jplot.EFFICIENCY_ALPHA, zorder=1))
+        sets.append(ax.contour(Q, R, E, levels=levels, colors="0.3", linewidths=0.4,
+                               alpha=OUTSIDE_ISLAND_FADE, zorder=2))
     cf = ax.contourf(Q, R, E, levels=fill, cmap=cmap, norm=norm, alpha=jplot.EFFICIENCY_ALPHA, zorder=1)
     cs = ax.contour(Q, R, E, levels=levels, colors="0.3", linewidths=0.7, zorder=2)
-    for cset in (cf, cs):
+    sets += [cf, cs]
+    if clip is not None:
+        cf.set_clip_path(clip)
+        cs.set_clip_path(clip)
+    for cset in sets:
         cset.sticky_edges.x[:] = []
         cset.sticky_edges.y[:] = []
     if labels and len(cs.levels):
-        ax.clabel(cs, inline=True, fontsize=6.5, fmt=lambda v: f"{v:g}")
+        texts = ax.clabel(cs, inline=clip is None, fontsize=6.5, fmt=lambda v: f"{v:g}")
+        if clip is not None:
+            for t in texts:
+                t.set_clip_path(clip)
     return True
+
+
+def speed_fraction_label(frac: float, speed: float, m) -> str:
+    """Legend text of a predicted speed line at ``frac`` of the top mapped speed: "interpolated" when
+    ``speed`` lies between the lowest and the highest measured speed line (inside the measured speed
+    range), "extrapolated" otherwise."""
+    speeds = np.asarray(m.line_speeds, float)
+    inside = float(speeds.min()) <= speed <= float(speeds.max())
+    kind = "interpolated" if inside else "extrapolated"
+    return f"{kind}: {frac:.0%} of top speed ({jplot.speed_label(speed, m.meta.speed_unit)})"
 
 
 def _mapped_speeds_with_ranges(m: CompressorMap):
@@ -142,10 +176,13 @@ def draw_family_map(ax, c, family: str, *, compact: bool = False, contours: bool
         Q, R, E = cv["efficiency"]
         E = np.ma.masked_invalid(E)
         eta_ref = m.efficiency if m.efficiency is not None else E.compressed()
-        if E.count() >= 4 and fitted_islands(ax, Q, R, E, efficiency_levels(eta_ref), labels=not compact):
+        inside = jplot.measured_envelope(m) if m.n_lines >= 2 else None
+        if E.count() >= 4 and fitted_islands(ax, Q, R, E, efficiency_levels(eta_ref), labels=not compact,
+                                             inside=inside):
             handles.append(Patch(facecolor=jplot._get_cmap(jplot.EFFICIENCY_CMAP)(0.75),
                                  alpha=jplot.EFFICIENCY_ALPHA, edgecolor="0.3", linewidth=0.7,
-                                 label="efficiency islands of the fitted model"))
+                                 label="efficiency islands of the fitted model"
+                                       + (" (faded outside the measured map)" if inside is not None else "")))
     # measured points (markers only) with speed labels
     meas = jplot._measured_lines(m)
     labels = jplot._unique_speed_labels([s for s, *_ in meas], unit)
@@ -168,7 +205,7 @@ def draw_family_map(ax, c, family: str, *, compact: bool = False, contours: bool
                 continue
             ax.plot(q, r, color=col, linestyle="--", linewidth=1.5, zorder=5)
             handles.append(Line2D([], [], color=col, linestyle="--", linewidth=1.5,
-                                  label=f"extrapolated: {frac:.0%} of top speed ({jplot.speed_label(s, unit)})"))
+                                  label=speed_fraction_label(frac, s, m)))
         if cv.get("drop_lowest") is not None and cv["drop_lowest"][1].size >= 2:
             _, q, r = cv["drop_lowest"]
             ax.plot(q, r, color=DROP_COLOR, linestyle=":", linewidth=2.4, zorder=7)
@@ -258,15 +295,44 @@ def families_grid_figure(c) -> Figure:
                      color="tab:red" if any(f["family"] == fam for f in c.failures) else "black")
         ax.tick_params(labelsize=7)
         ax.label_outer()
+    m = c.map
+    xlabel, ylabel = jplot.axis_label(m.meta.flow_column, m), jplot.axis_label("pressure_ratio", m)
+    for row in axes:
+        for ax in row:  # one shared label per axis for the whole grid (long labels overlapped row by row)
+            ax.set_xlabel("")
+            ax.set_ylabel("")
     for k in range(len(fams), nrows * ncols):
         axes[k // ncols][k % ncols].set_visible(False)
         above = axes[k // ncols - 1][k % ncols]  # the last panel of this column carries its flow axis
         above.xaxis.set_tick_params(labelbottom=True)
-        above.set_xlabel(axes[-1][0].get_xlabel(), fontsize=axes[-1][0].xaxis.label.get_fontsize())
+    shared_axis_labels(fig, xlabel, ylabel, left=0.6, bottom=1.1, top=0.75, fontsize=8)
     fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=min(4, len(handles)),
                fontsize=7, frameon=False)
     fig.suptitle(f"All families — {map_label(c.map)}", fontsize=10, y=1.0 - 0.12 / height, va="top")
     return fig
+
+
+def shared_axis_labels(fig: Figure, xlabel: str, ylabel: str, *, left: float, bottom: float, top: float,
+                       fontsize: float = 8) -> None:
+    """One x label under and one y label left of a grid of axes laid out with fixed margins (inches:
+    ``left``, ``bottom``, ``top``), each wrapped to the length of its side so it never runs into another
+    label (:func:`jturbo.plot._text_width_pt` estimates the width)."""
+    import textwrap
+
+    width, height = fig.get_size_inches()
+
+    def wrap(text, length_in):
+        per_char = jplot._text_width_pt("x" * 100, fontsize) / 100.0
+        chars = max(12, int(0.92 * length_in * 72.0 / per_char))
+        return "\n".join(textwrap.wrap(text, chars)) if text else ""
+
+    if xlabel:
+        fig.supxlabel(wrap(xlabel, width - left), x=(left + 0.5 * (width - left)) / width,
+                      y=(bottom - 0.28) / height, va="top", fontsize=fontsize)
+    if ylabel:
+        span = height - bottom - top
+        fig.supylabel(wrap(ylabel, span), x=0.06 / width, y=(bottom + 0.5 * span) / height, ha="left",
+                      va="center", fontsize=fontsize)
 
 
 def _line_colors(n):
@@ -469,8 +535,7 @@ def turbine_family_figure(c, family: str) -> Figure:
     handles = [Line2D([], [], color="0.3", marker="o", linestyle="none", markersize=3.5,
                       label="measured (colour = speed)"),
                Line2D([], [], color="0.3", linewidth=1.1, label="fitted on all points")]
-    handles += [Line2D([], [], color=col, linestyle="--", label=f"extrapolated: {f:.0%} of top speed "
-                       f"({jplot.speed_label(f * top, m.meta.speed_unit)})")
+    handles += [Line2D([], [], color=col, linestyle="--", label=speed_fraction_label(f, f * top, m))
                 for f, col in zip(EXTRAPOLATION_FRACTIONS, EXTRAP_COLORS)]
     if multi_vane:
         handles += [Line2D([], [], color="0.3", linestyle=jplot.VANE_STYLES[k % len(jplot.VANE_STYLES)],
