@@ -69,6 +69,48 @@ def family_for(kind: str, family, options: dict):
     return (reg.get_family(family, **cls_options) if cls_options else probe), rest
 
 
+#: keyword options of :func:`jturbo.fitting.least_squares` that a family's ``fit`` forwards to its solver
+#: when it takes ``**options`` (the tolerances and the iteration cap; weights, transforms, free masks and
+#: the method are the family's own business)
+SOLVER_OPTIONS = ("max_steps", "rtol", "atol", "gtol")
+
+
+def fit_option_names(fam, kind: str) -> tuple[list[str], list[str]]:
+    """``(family options, fit options)`` a :func:`fit` call accepts for family instance ``fam``: the
+    family's dataclass fields, and the keyword parameters of its ``fit`` (plus ``physics_weight`` for
+    compressor families and, where ``fit`` takes ``**options``, the solver's :data:`SOLVER_OPTIONS`)."""
+    import inspect
+
+    fields = [f.name for f in dataclasses.fields(fam)] if dataclasses.is_dataclass(fam) else []
+    sig = inspect.signature(type(fam).fit)  # follows functools.wraps to the family's own fit
+    named, var_kw = [], False
+    for i, (name, prm) in enumerate(sig.parameters.items()):
+        if prm.kind is prm.VAR_KEYWORD:
+            var_kw = True
+        elif i >= 3 and prm.kind in (prm.KEYWORD_ONLY, prm.POSITIONAL_OR_KEYWORD):  # after self, m, direction
+            named.append(name)
+    extra = (["physics_weight"] if kind == "compressor" else []) + (list(SOLVER_OPTIONS) if var_kw else [])
+    fit_opts = list(dict.fromkeys(named + extra))
+    return fields, [k for k in fit_opts if k not in fields]
+
+
+def check_options(fam, kind: str, options: dict) -> None:
+    """A :class:`JturboError` naming every option of ``options`` that neither the family nor its fit knows,
+    and the valid ones (instead of a raw ``TypeError`` from deep inside a fit, or an option silently
+    ignored)."""
+    fields, fit_opts = fit_option_names(fam, kind)
+    unknown = [k for k in options if k not in fields and k not in fit_opts]
+    if unknown:
+        import difflib
+
+        valid = fields + fit_opts
+        hints = [f"'{k}' (did you mean '{close[0]}'?)" if (close := difflib.get_close_matches(k, valid, 1)) else f"'{k}'"
+                 for k in unknown]
+        raise JturboError(f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(hints)} for the "
+                          f"{kind} family '{fam.name}'; family options: {', '.join(fields) or 'none'}; "
+                          f"fit options: {', '.join(fit_opts) or 'none'}")
+
+
 def fit(m, family: str | None = None, direction: str | None = None, **options):
     """Fit a model family to a map (object or path); returns the family's fit result (``CompressorFit``).
 
@@ -81,13 +123,15 @@ def fit(m, family: str | None = None, direction: str | None = None, **options):
             direction when it lacks that one (e.g. ``mlp_model1``: I).
         **options: family options (dataclass fields) and fit options (e.g. ``max_steps``;
             ``physics_weight`` for compressor maps: the physics penalties of
-            :mod:`jturbo.compressor.physics`, 0 = the plain fit).
+            :mod:`jturbo.compressor.physics`, 0 = the plain fit). An option neither knows raises a
+            :class:`~jturbo.errors.JturboError` that lists the valid ones (:func:`check_options`).
     """
     m = load_map(m)
     family = DEFAULT_FAMILY.get(m.kind) if family is None else family
     if options.get("physics_weight") and m.kind != "compressor":
         raise JturboError(f"physics_weight applies to compressor maps (spec 02 §2.8), not to a {m.kind} map")
     fam, rest = family_for(m.kind, family, options)
+    check_options(fam, m.kind, rest)
     if direction is None:
         direction = DEFAULT_DIRECTION.get(m.kind, "II")
         dirs = tuple(getattr(fam, "directions", ()) or ())
