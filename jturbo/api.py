@@ -26,6 +26,7 @@ import numpy as np
 from jturbo.errors import JturboError
 from jturbo.lab.metrics import error_stats
 from jturbo.maps import AbstractMap
+from jturbo.resources import check_fit_memory
 
 #: default family and direction of each map kind
 DEFAULT_FAMILY = {"compressor": "canova", "turbine": "canova_turbine"}
@@ -132,6 +133,7 @@ def fit(m, family: str | None = None, direction: str | None = None, **options):
         raise JturboError(f"physics_weight applies to compressor maps (spec 02 §2.8), not to a {m.kind} map")
     fam, rest = family_for(m.kind, family, options)
     check_options(fam, m.kind, rest)
+    check_fit_memory(fam, m)  # before the work: a fit that cannot fit in memory says so (jturbo.resources)
     if direction is None:
         direction = DEFAULT_DIRECTION.get(m.kind, "II")
         dirs = tuple(getattr(fam, "directions", ()) or ())

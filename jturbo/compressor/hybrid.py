@@ -111,6 +111,14 @@ class Hybrid(AbstractCompressorFamily):
         _, hm = self.mls.flow_limits(pm, scales, speed)
         return jnp.zeros_like(speed), (1.0 - b) * hc + b * hm
 
+    memory_reason = ("its MLS member's radius fit evaluates the MLS kernel at every pair of "
+                                    "map points")
+
+    def fit_memory_bytes(self, n_points: int, n_lines: int) -> float:
+        """Estimated peak memory of :meth:`fit` [bytes]: that of the MLS member (the Canova member's is
+        linear in the points and small)."""
+        return self.mls.fit_memory_bytes(n_points, n_lines)
+
     def member_families(self) -> tuple:
         """The families this one fits inside its own fit (the lab fits them in the same process first,
         so that :func:`jturbo.compressor.memo.fit_once` can reuse their fits)."""

@@ -426,6 +426,19 @@ class CompressorMLP(AbstractCompressorFamily):
                                   "compiled LM program with successive halving, optional physics penalties on "
                                   "virtual points")
 
+    memory_reason: ClassVar[str] = ("the multistart trains n_starts networks on every point at once; fewer "
+                                    "n_starts need proportionally less")
+    #: XLA's temporary buffers of the compiled halving multistart per point and start [bytes], by number of
+    #: outputs (``memory_analysis()``: 640-670 for 2 outputs, 410-420 for 1 at 240-960 points, 384 starts,
+    #: 4 neurons, jaxlib 0.10.2 CPU; docs/notes/fit_memory.md); scaled by the neurons for other sizes
+    BYTES_PER_POINT_START: ClassVar[dict] = {2: 700.0, 1: 450.0}
+
+    def fit_memory_bytes(self, n_points: int, n_lines: int) -> float:
+        """Estimated peak memory of :meth:`fit` [bytes] (:mod:`jturbo.resources`): the multistart batch,
+        ``n_starts x n_points`` x :data:`BYTES_PER_POINT_START` (x hidden / 4)."""
+        per = self.BYTES_PER_POINT_START[self.n_outputs] * max(1.0, int(self.hidden) / 4.0)
+        return per * int(self.n_starts) * int(n_points)
+
     def __post_init__(self):
         if not 1 <= int(self.hidden) <= 16:
             raise FamilyError(f"{self.name}: hidden must be between 1 and 16 neurons, got {self.hidden!r}")

@@ -238,6 +238,9 @@ from jturbo.compressor.scales import Scales, scales_for
 from jturbo.maps import CompressorMap
 
 NODE_BUCKETS = (64, 128, 256, 512, 1024, 4096)
+#: XLA's temporary buffers of the compiled Jacobian of the LOSO radius residual, per pair of padded nodes
+#: [bytes] (``memory_analysis()``: 818-896 at 256-4096 nodes, jaxlib 0.10.2 CPU; docs/notes/fit_memory.md)
+BYTES_PER_NODE_PAIR = 900
 LINE_BUCKETS = (16, 64, 256)
 FLOW_CAP = 1.5
 #: widths of the speed taper of the correction below / above the mapped speeds, in median line spacings
@@ -488,6 +491,18 @@ class MLS(AbstractCompressorFamily):
     # ---- contract --------------------------------------------------------------------------------------
     def init_params(self, m: CompressorMap, scales: Scales) -> dict:
         return build_params(self, m, scales)
+
+    memory_reason = "the radius fit evaluates the MLS kernel at every pair of map points"
+
+    def fit_memory_bytes(self, n_points: int, n_lines: int) -> float:
+        """Estimated peak memory of :meth:`fit` [bytes] (:mod:`jturbo.resources`): the LOSO radius fit
+        (>= 3 lines) holds :data:`BYTES_PER_NODE_PAIR` per pair of padded nodes; without it the
+        predictions' chunks of ``PREDICT_CHUNK`` queries x nodes dominate."""
+        from jturbo.compressor.base import PREDICT_CHUNK
+
+        size = _bucket(int(n_points), NODE_BUCKETS)
+        queries = size if (n_lines >= 3 and self.fit_radii) else min(size, PREDICT_CHUNK)
+        return float(BYTES_PER_NODE_PAIR) * size * queries
 
     def pressure_ratio(self, params, scales, speed, mass_flow):
         return pressure_ratio(self.opts, params, scales, speed, mass_flow)
