@@ -328,16 +328,35 @@ class CompressorFit:
         return out
 
     def summary(self) -> dict:
+        """Plain-data summary; efficiency parameters the fit did not determine (``has_efficiency``
+        False) are ``None``, with their standard errors (:func:`unfitted_as_none`)."""
+        params = jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), self.params)
+        std = (jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), self.param_std)
+               if self.param_std is not None else {k: r.param_std for k, r in self.results.items()})
         return {
             "family": self.family.name,
             "direction": self.direction,
             "converged": self.converged,
-            "params": jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), self.params),
-            "param_std": (jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), self.param_std)
-                          if self.param_std is not None else {k: r.param_std for k, r in self.results.items()}),
+            "efficiency_fitted": self.has_efficiency,
+            "params": unfitted_as_none(params, self.has_efficiency),
+            "param_std": unfitted_as_none(std, self.has_efficiency),
             "nominal_scales": list(self.nominal),
             "notes": list(self.notes),
         }
+
+
+def unfitted_as_none(tree: dict, has_efficiency: bool) -> dict:
+    """``tree`` (a ``{"flow": ..., "eff": ...}`` dict of lists) with every ``eff`` value ``None`` when the
+    efficiency was not fitted (so that defaults are never reported as fitted values)."""
+    if has_efficiency or not isinstance(tree, dict) or "eff" not in tree:
+        return tree
+
+    def none(t):
+        if isinstance(t, dict):
+            return {k: none(v) for k, v in t.items()}
+        return [none(v) for v in t] if isinstance(t, list) else None
+
+    return dict(tree, eff=none(tree["eff"]))
 
 
 # ---- the default joint fit --------------------------------------------------------------------------

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.compressor.base import FamilyError, is_traced, traced_call
+from jturbo.compressor.base import FamilyError, is_traced, traced_call, unfitted_as_none
 from jturbo.maps import TurbineMap
 from jturbo.turbine import efficiency as te
 from jturbo.turbine import scales as sc
@@ -349,13 +349,15 @@ class TurbineFit:
 
     def summary(self) -> dict:
         tolist = lambda t: jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), t)  # noqa: E731
+        std = (tolist(self.param_std) if self.param_std is not None
+               else {k: tolist(r.param_std) for k, r in self.results.items()})
         return {
             "family": self.family.name,
             "direction": self.direction,
             "converged": self.converged,
-            "params": tolist(self.params),
-            "param_std": (tolist(self.param_std) if self.param_std is not None
-                          else {k: tolist(r.param_std) for k, r in self.results.items()}),
+            "efficiency_fitted": self.has_efficiency,
+            "params": unfitted_as_none(tolist(self.params), self.has_efficiency),
+            "param_std": unfitted_as_none(std, self.has_efficiency),
             "nominal_scales": list(self.nominal),
             "notes": list(self.notes),
         }

@@ -18,9 +18,24 @@ import pytest
 import fit_cache as fc
 import jturbo.api
 from jturbo.cli import main
-from jturbo.cli.fit import REPORT_MAX_VALUES, _flat, _tolist
 
 MODES = ("text", "json", "out")
+
+
+def _tolist(tree):
+    if isinstance(tree, dict):
+        return {k: _tolist(v) for k, v in tree.items()}
+    a = np.asarray(tree, float)
+    return [float(x) if np.isfinite(x) else None for x in a.ravel()] if a.ndim else float(a)
+
+
+def _flat(tree, prefix=""):
+    """(dotted name, value or list) of every leaf of a nested parameter dict."""
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            yield from _flat(v, f"{prefix}.{k}" if prefix else str(k))
+    else:
+        yield prefix, tree
 
 
 @pytest.fixture
@@ -88,7 +103,7 @@ def test_every_family_in_every_output_mode(capsys, tmp_path, cached_fit, name, m
         assert key in out, key
         if not isinstance(val, list):
             assert f"{val:.6g}" in out, key
-        elif len(val) > REPORT_MAX_VALUES:
+        elif f"{key}[0]" not in out:  # a long array (stored points) is summarised in one row
             assert f"{key}  " in out and f"{len(val)} values" in out, key
         elif val[0] is not None:
             assert f"{val[0]:.6g}" in out, key

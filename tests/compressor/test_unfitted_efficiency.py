@@ -30,7 +30,8 @@ def _leaves(tree):
         for v in tree.values():
             yield from _leaves(v)
     elif isinstance(tree, list):
-        yield from tree
+        for v in tree:
+            yield from _leaves(v)
     else:
         yield tree
 
@@ -52,6 +53,9 @@ def test_no_efficiency_model_from_a_map_without_efficiency(name):
     if "eff" in obj["params"]["std"]:
         assert all(v is None for v in _leaves(obj["params"]["std"]["eff"]))
     assert any(v is not None for v in _leaves(obj["params"]["flow"]))  # the flow model is reported
+    summary = fit.summary()  # the Python API's plain-data summary says the same
+    assert summary["efficiency_fitted"] is False
+    assert all(v is None for v in _leaves(summary["params"].get("eff", {})))
     text = format_report(fit, metrics, "map.csv")
     table = text.split("in-map errors")[0]
     assert "\neff." not in table.replace("eff.*", "")
