@@ -26,6 +26,15 @@ TURBINE_FAMILIES = tuple(turbine_registry.family_names())
 ALL_FAMILIES = COMPRESSOR_FAMILIES + TURBINE_FAMILIES
 #: iteration cap of every least-squares stage (a cheap fit; the tests do not judge its quality)
 MAX_STEPS = 20
+#: the families whose first fit in a process costs 20-55 s (compilation of their multistart / kernels)
+DATA_DRIVEN = frozenset({"mls", "mlp", "mlp_model1", "hybrid", "mlp_turbine"})
+
+
+def family_params(names=ALL_FAMILIES):
+    """``pytest.param`` per family name, the data-driven ones marked ``slow`` (deselect: ``-m "not slow"``)."""
+    import pytest
+
+    return [pytest.param(n, marks=pytest.mark.slow) if n in DATA_DRIVEN else n for n in names]
 
 enable_compilation_cache(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jturbo-jax")
 

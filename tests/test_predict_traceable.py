@@ -40,7 +40,7 @@ def _points(m, x: str, k: int = 3):
     return s, xs
 
 
-@pytest.mark.parametrize("name", fc.ALL_FAMILIES)
+@pytest.mark.parametrize("name", fc.family_params())
 def test_grad_jit_vmap_through_the_predict_methods(name):
     fit = fc.family_fit(name)
     m = fc.bundled_map(fc.kind_of_family(name))
@@ -66,7 +66,7 @@ def test_grad_jit_vmap_through_the_predict_methods(name):
         assert np.all(np.isfinite(np.asarray(g_s))) and np.all(np.isfinite(np.asarray(g_x)))
 
 
-@pytest.mark.parametrize("name", [n for n in fc.COMPRESSOR_FAMILIES])
+@pytest.mark.parametrize("name", fc.family_params(fc.COMPRESSOR_FAMILIES))
 def test_grad_of_a_scalar_point_and_a_2d_batch_keep_their_shapes(name):
     """A user's scalar function of one operating point, and a 2-D grid through jit: shapes are kept."""
     fit = fc.family_fit(name)

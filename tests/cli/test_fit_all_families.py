@@ -78,7 +78,7 @@ def _check_json(obj, fit, name):
 
 
 @pytest.mark.parametrize("mode", MODES)
-@pytest.mark.parametrize("name", fc.ALL_FAMILIES)
+@pytest.mark.parametrize("name", fc.family_params())
 def test_every_family_in_every_output_mode(capsys, tmp_path, cached_fit, name, mode):
     fit = fc.family_fit(name)
     argv = ["fit", fc.map_path(name), "--family", name, "--max-steps", fc.MAX_STEPS]

@@ -21,8 +21,7 @@ from jturbo.cli.fit import format_report, result_object
 from jturbo.compressor.base import FamilyError
 from jturbo.lab.compare import FamilyRun, FoldFit
 
-DATA_DRIVEN = {"mls", "mlp", "mlp_model1", "hybrid", "mlp_turbine"}
-FAMILIES = [pytest.param(n, marks=pytest.mark.slow) if n in DATA_DRIVEN else n for n in fc.ALL_FAMILIES]
+FAMILIES = fc.family_params()
 
 
 def _leaves(tree):
@@ -66,7 +65,7 @@ def test_no_efficiency_model_from_a_map_without_efficiency(name):
         assert why in table
 
 
-@pytest.mark.parametrize("name", [n for n in FAMILIES if (getattr(n, "values", [n])[0]) in fc.COMPRESSOR_FAMILIES])
+@pytest.mark.parametrize("name", fc.family_params(fc.COMPRESSOR_FAMILIES))
 def test_the_lab_map_figure_draws_no_fitted_islands_without_efficiency(name):
     """The lab's family figure (jturbo.lab.figures.draw_family_map) from the fit on the map without
     efficiency: no filled contours, no islands legend entry."""
@@ -78,7 +77,6 @@ def test_the_lab_map_figure_draws_no_fitted_islands_without_efficiency(name):
 
     from jturbo.lab import figures as F
 
-    name = getattr(name, "values", [name])[0]
     fit = fc.family_fit(name, efficiency=False)
     m = fc.bundled_map("compressor", efficiency=False)
     run = FamilyRun(name=name, family=fit.family, direction=fit.direction,
