@@ -105,8 +105,11 @@ def check_options(fam, kind: str, options: dict) -> None:
         import difflib
 
         valid = fields + fit_opts
-        hints = [f"'{k}' (did you mean '{close[0]}'?)" if (close := difflib.get_close_matches(k, valid, 1)) else f"'{k}'"
-                 for k in unknown]
+        def hint(k):
+            close = difflib.get_close_matches(k, valid, 1)
+            return f"'{k}' (did you mean '{close[0]}'?)" if close else f"'{k}'"
+
+        hints = [hint(k) for k in unknown]
         raise JturboError(f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(hints)} for the "
                           f"{kind} family '{fam.name}'; family options: {', '.join(fields) or 'none'}; "
                           f"fit options: {', '.join(fit_opts) or 'none'}")

@@ -12,7 +12,8 @@ built from others, e.g. ``hybrid``); ``params["std"]`` mirrors that with the sta
 that are not determined are ``null``: every efficiency parameter (and its std) of a fit to a map without
 efficiency data, and non-finite values. The text report names nested parameters with dots
 (``flow.trend.canova.k1[0]``), summarises long arrays (a data-driven family's stored points) in one row,
-and prints ``eff.*  not fitted (the map has no efficiency)`` instead of unfitted efficiency parameters. ``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
+and prints ``eff.*  not fitted (the map has no efficiency)`` instead of unfitted efficiency parameters.
+``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
 scales and the map name), ``metrics.csv`` and ``fit.png`` (the map with the fitted and two extrapolated
 speed lines) into the new folder DIR, atomically (built in a temporary sibling folder, then renamed;
 DIR must not exist). Exit code 0; 1 if the fit did not converge (results are still printed/written);

@@ -13,7 +13,6 @@ canova_staged fit of the bundled map (tests/fit_cache.py).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -37,8 +36,9 @@ SPEEDS = (60000.0, 80000.0, 100000.0, 120000.0, 140000.0)
 
 
 def _variant(i):
-    return dataclass(frozen=True)(type(f"QuadraticVariant{i}", (Quadratic,),
-                                       {"name": f"quadratic_variant_{i}", "__annotations__": {"name": ClassVar[str]}}))()
+    """A Quadratic family under another name (the grid needs several families)."""
+    body = {"name": f"quadratic_variant_{i}", "__annotations__": {"name": ClassVar[str]}}
+    return dataclass(frozen=True)(type(f"QuadraticVariant{i}", (Quadratic,), body))()
 
 
 @pytest.fixture(scope="module")
