@@ -7,8 +7,13 @@ under "jturbo fit --json"):
     {"family", "direction", "converged", "params", "metrics": [{"output", "mean_pct", "std_pct",
      "rms_pct", "max_pct", "n"}]}
 
-``params`` maps each stage (``flow``, ``eff``) to ``{name: value or list}``; ``params["std"]`` mirrors
-that with the standard errors. ``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
+``params`` maps each stage (``flow``, ``eff``) to ``{name: value or list}`` (nested dicts for families
+built from others, e.g. ``hybrid``); ``params["std"]`` mirrors that with the standard errors. Values
+that are not determined are ``null``: every efficiency parameter (and its std) of a fit to a map without
+efficiency data, and non-finite values. The text report names nested parameters with dots
+(``flow.trend.canova.k1[0]``), summarises long arrays (a data-driven family's stored points) in one row,
+and prints ``eff.*  not fitted (the map has no efficiency)`` instead of unfitted efficiency parameters.
+``--out DIR`` writes ``params.json`` (the same object plus notes, nominal
 scales and the map name), ``metrics.csv`` and ``fit.png`` (the map with the fitted and two extrapolated
 speed lines) into DIR through the shared result-folder writer (:mod:`jturbo.io.output_folder`: DIR is
 checked before the fit, must be new or empty, is written complete or not at all, and ``--force``
@@ -70,17 +75,94 @@ def _finite(x: float):
     return float(x) if np.isfinite(x) else None
 
 
+def _nulls(tree):
+    """``tree`` (as from :func:`_tolist`) with every value replaced by ``None`` (same names and lengths)."""
+    if isinstance(tree, dict):
+        return {k: _nulls(v) for k, v in tree.items()}
+    return [None] * len(tree) if isinstance(tree, list) else None
+
+
+def unfitted_efficiency_reason(result) -> str | None:
+    """Why the fit has no efficiency parameters (``None`` when it has them): the family does not
+    predict efficiency, or the map has no efficiency data."""
+    if getattr(result, "has_efficiency", True):
+        return None
+    if not getattr(result.family, "predicts_efficiency", True):
+        return "the family does not predict efficiency"
+    return "the map has no efficiency"
+
+
 def result_object(result, metrics: list[dict]) -> dict:
-    """The ``--json`` object (see module docstring)."""
+    """The ``--json`` object (see module docstring). Efficiency parameters the fit did not determine
+    (a map without efficiency data, or a family without an efficiency model) are ``null``, and so are
+    their standard errors."""
     params = _tolist(result.params)
-    std = result.param_std if getattr(result, "param_std", None) is not None else {}
-    params["std"] = _tolist(std)
+    std = _tolist(result.param_std) if getattr(result, "param_std", None) is not None else {}
+    fitted = unfitted_efficiency_reason(result) is None
+    if not fitted:
+        if "eff" in params:
+            params["eff"] = _nulls(params["eff"])
+        if "eff" in std:
+            std["eff"] = _nulls(std["eff"])
+    params["std"] = std
     return {"family": result.family.name, "direction": result.direction, "converged": bool(result.converged),
-            "params": params, "metrics": [{k: mt[k] for k in METRIC_KEYS} for mt in metrics]}
+            "params": params,
+            "metrics": [{k: mt[k] for k in METRIC_KEYS} for mt in metrics]}
 
 
 def _fmt(x) -> str:
     return "-" if x is None else f"{x:.6g}"
+
+
+#: parameter arrays longer than this are summarised in the text report in one row (the values: --json)
+REPORT_MAX_VALUES = 12
+
+
+def _flat(tree, prefix: str = ""):
+    """``(dotted name, value or list)`` for every leaf of a nested parameter dict (``flow.trend.canova.k1``)."""
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            yield from _flat(v, f"{prefix}.{k}" if prefix else str(k))
+    else:
+        yield prefix, tree
+
+
+def _lookup(tree, name: str):
+    for k in name.split("."):
+        if not isinstance(tree, dict) or k not in tree:
+            return None
+        tree = tree[k]
+    return tree
+
+
+def parameter_rows(result) -> list[tuple[str, str, str]]:
+    """``(parameter, value, std)`` rows of the text report: every leaf of the (nested) parameter dict;
+    arrays of more than :data:`REPORT_MAX_VALUES` values (e.g. the stored points of a data-driven family)
+    as one row with their count and range; efficiency parameters the fit did not determine as one row
+    ``eff.*  not fitted (the map has no efficiency)``."""
+    params = _tolist(result.params)
+    std = _tolist(result.param_std) if getattr(result, "param_std", None) is not None else {}
+    why = unfitted_efficiency_reason(result)
+    rows = []
+    for name, val in _flat(params):
+        if why is not None and name.split(".")[0] == "eff":
+            continue
+        sd = _lookup(std, name)
+        if isinstance(val, list) and len(val) > REPORT_MAX_VALUES:
+            fin = [v for v in val if v is not None]
+            rng = f"{min(fin):.6g} .. {max(fin):.6g}" if fin else "no finite value"
+            rows.append((name, f"{len(val)} values, {rng}", "-"))
+            continue
+        vals = val if isinstance(val, list) else [val]
+        if not isinstance(sd, list) or len(sd) != len(vals):
+            sd = [None if isinstance(sd, (list, dict)) else sd] * len(vals)
+        sds = sd
+        for i, (v, s) in enumerate(zip(vals, sds)):
+            label = name + (f"[{i}]" if isinstance(val, list) else "")
+            rows.append((label, _fmt(v), _fmt(s)))
+    if why is not None and "eff" in params:
+        rows.append(("eff.*", f"not fitted ({why})", "-"))
+    return rows
 
 
 def format_report(result, metrics: list[dict], path) -> str:
@@ -88,22 +170,10 @@ def format_report(result, metrics: list[dict], path) -> str:
            f"family     {result.family.name}",
            f"direction  Model {result.direction}",
            f"converged  {'yes' if result.converged else 'NO'}", ""]
-    params = _tolist(result.params)
-    std = _tolist(result.param_std) if getattr(result, "param_std", None) is not None else {}
-    rows = []
-    for stage, group in params.items():
-        for name, val in group.items():
-            vals = val if isinstance(val, list) else [val]
-            sds = std.get(stage, {}).get(name, [None] * len(vals))
-            sds = sds if isinstance(sds, list) else [sds]
-            for i, (v, s) in enumerate(zip(vals, sds)):
-                label = f"{stage}.{name}" + (f"[{i}]" if isinstance(val, list) else "")
-                rows.append((label, _fmt(v), _fmt(s)))
-    if not getattr(result, "has_efficiency", True):
-        rows = [r for r in rows if not r[0].startswith("eff.")]
+    rows = parameter_rows(result)
     w = [max(len(r[j]) for r in rows + [("parameter", "value", "std")]) for j in range(3)]
     out.append("  ".join(h.ljust(x) for h, x in zip(("parameter", "value", "std"), w)).rstrip())
-    out += ["  ".join((r[0].ljust(w[0]), r[1].rjust(w[1]), r[2].rjust(w[2]))) for r in rows]
+    out += ["  ".join((r[0].ljust(w[0]), r[1].rjust(w[1]), r[2].rjust(w[2]))).rstrip() for r in rows]
     out.append("")
     head = ("output", "n", "mean", "std", "rms", "max", "unit")
     table = [head] + [(mt["output"], str(mt["n"]), f"{mt['mean_pct']:+.3f}", f"{mt['std_pct']:.3f}",
@@ -157,7 +227,7 @@ def fit_figure(result, m):
             pr = np.linspace(float(r.min()), float(r.max()), 80)
             fitted.append((float(s), result.predict_mass_flow(np.full_like(pr, float(s)), pr), pr))
         plot_speed_lines(ax, fitted, unit=unit, label=False)
-        ax.legend(loc="upper left", fontsize=6.5, framealpha=0.9)
+        _one_entry_per_kind(ax, [_fit_handle(result)])
     else:
         ax = plot_compressor_map(m, efficiency_contours=m.efficiency is not None)
         fitted = []
@@ -172,15 +242,28 @@ def fit_figure(result, m):
         for f in (0.5, 0.25):
             ln = result.speed_line(f * low, n=80, flow_max=qmax)
             extra.append((f * low, ln["mass_flow"], ln["pressure_ratio"]))
-        plot_speed_lines(ax, extra, unit=unit, extrapolated=True)
-        handles, labels = ax.get_legend_handles_labels()
-        from matplotlib.lines import Line2D
-
-        handles.append(Line2D([], [], color=ax.lines[-3].get_color() if len(ax.lines) >= 3 else "C0",
-                              label=f"{result.family.name} fit"))
-        ax.legend(handles=handles, loc="upper left", fontsize=6.5, framealpha=0.9)
+        extra_lines = plot_speed_lines(ax, extra, unit=unit, extrapolated=True)
+        _one_entry_per_kind(ax, [_fit_handle(result)] + extra_lines)
     ax.set_title(f"{ax.get_title()}\n{result.family.name} fit (Model {result.direction})", fontsize=9)
     return ax.figure
+
+
+def _fit_handle(result):
+    """Legend entry of the fitted speed lines (the style :func:`jturbo.plot.plot_speed_lines` draws them in)."""
+    from matplotlib.lines import Line2D
+
+    from jturbo.plot import CURVE_STYLE
+
+    return Line2D([], [], **{k: v for k, v in CURVE_STYLE.items() if k != "zorder"},
+                  label=f"{result.family.name} fit at the mapped speeds")
+
+
+def _one_entry_per_kind(ax, extra: list) -> None:
+    """The legend of :func:`jturbo.plot.plot_compressor_map` (one entry per kind of artist: measured
+    points, islands, peak, surge and choke lines) plus ``extra`` — not one entry per measured line."""
+    legend = ax.get_legend()
+    handles = list(getattr(legend, "legend_handles", None) or getattr(legend, "legendHandles", [])) if legend else []
+    ax.legend(handles=handles + list(extra), loc="upper left", fontsize=6.5, framealpha=0.9)
 
 
 def write_out_folder(folder: Path, result, metrics: list[dict], m, obj: dict) -> Path:
