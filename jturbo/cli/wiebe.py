@@ -11,13 +11,17 @@ the engine file gives them, else -120...+120 deg (clipped to the trace).
 ``--json`` prints exactly one JSON object:
 
     {"model", "target", "params", "rmse_kPa", "r2", "imep_net_bar", "compression_ratio_eff",
-     "pegging_offset_bar"}
+     "pegging_offset_bar", "warnings"}
 
 ``params``: the Wiebe parameters (angles in deg ATDC; a double Wiebe also lists theta_s_d and
 duration_d). ``rmse_kPa``/``r2``: pressure fit error (target pressure) or, for target burned,
 ``rmse_kPa`` null and ``r2`` of the burned-fraction fit. ``imep_net_bar``: net IMEP of a full-cycle
 trace (null otherwise). ``compression_ratio_eff``: fitted (pressure) or the engine file's (burned).
 ``pegging_offset_bar``: the offset added to the measured pressure (fitted, or from pegging detection).
+``warnings``: a list of ``{"level": "warning"|"error", "code", "message", ...}``, e.g. an apparent heat release
+above 100 % of the fuel energy (level error above 150 %: probably an engine geometry in wrong units); each
+is also printed on stderr. Progress (reading, pegging check, heat release, fit stage k/n with its cost,
+writing) goes to stderr, never to stdout.
 
 ``--out DIR`` (required; must not exist or be empty) receives ``result.json`` (the JSON object plus
 the full fit, analysis summary and energy balance), ``fit.csv`` and the figures ``pressure.png``,
@@ -28,6 +32,8 @@ are still written); 2 for bad input.
 from __future__ import annotations
 
 import json
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +42,7 @@ from jturbo.errors import JturboError
 
 EXIT_NOT_CONVERGED = 1
 JSON_KEYS = ("model", "target", "params", "rmse_kPa", "r2", "imep_net_bar", "compression_ratio_eff",
-             "pegging_offset_bar")
+             "pegging_offset_bar", "warnings")
 
 
 def register(subparsers) -> None:
@@ -103,18 +109,20 @@ def run(args) -> int:
                         (args.out, "--out DIR")):
         if not value:
             raise JturboError(f"wiebe: {what} is required")
+    say = _progress_printer()
+    say(f"reading {args.engine} and {args.path}")
     engine = read_engine(args.engine)
     trace = read_trace(args.path, engine=engine)
     if trace.cycle is not None:
         trace = trace.mean_cycle()
     out = _prepare_out(Path(args.out))
     window = _window(args, trace)
-    analysis = hr.analyze_trace(trace, peg="auto")
+    analysis = hr.analyze_trace(trace, peg="auto", progress=say)
     peg = analysis.pegging.applied.offset_Pa if analysis.pegging is not None and analysis.pegging.detected else 0.0
     extra: dict = {"analysis": analysis.summary(), "window_deg": list(window),
                    "pegging_check": None if analysis.pegging is None else analysis.pegging.message}
     if args.target == "pressure":
-        fit = fit_pressure(trace, model=args.model, window_deg=window, pegging_start_Pa=peg)
+        fit = fit_pressure(trace, model=args.model, window_deg=window, pegging_start_Pa=peg, progress=say)
         converged = bool(fit.fit.converged)
         obj = {"model": args.model, "target": "pressure", "params": wiebe_to_dict(fit.wiebe),
                "rmse_kPa": fit.rmse_Pa / 1e3, "r2": fit.r2, "imep_net_bar": _num(
@@ -123,16 +131,19 @@ def run(args) -> int:
                "pegging_offset_bar": float(fit.params.pegging_offset_Pa) / 1e5}
         extra["fit"] = fit.to_dict()
         extra["energy_balance"] = hr.energy_balance(analysis, wall_heat_J=fit.wall_heat_J)
+        _add_checks(obj, extra, analysis, say, trace=trace, fitted=fit.params)
         table = np.column_stack([fit.theta_deg, fit.p_meas_Pa / 1e5, fit.p_fit_Pa / 1e5])
         header = "crank_angle_deg,p_meas_bar,p_fit_bar"
     else:
-        fit = fit_burned_fraction(analysis.theta_deg, analysis.burned_fraction, model=args.model, window=window)
+        fit = fit_burned_fraction(analysis.theta_deg, analysis.burned_fraction, model=args.model, window=window,
+                                  progress=say)
         converged = bool(fit.fit.converged)
         obj = {"model": args.model, "target": "burned", "params": wiebe_to_dict(fit.wiebe), "rmse_kPa": None,
                "r2": fit.r2, "imep_net_bar": _num(None if analysis.imep.net_Pa is None else analysis.imep.net_Pa / 1e5),
                "compression_ratio_eff": float(trace.geometry.compression_ratio), "pegging_offset_bar": peg / 1e5}
         extra["fit"] = fit.to_dict()
         extra["energy_balance"] = hr.energy_balance(analysis)
+        _add_checks(obj, extra, analysis, say)
         table = np.column_stack([fit.theta_deg, fit.y, fit.y_fit])
         header = "crank_angle_deg,burned_fraction,burned_fraction_fit"
     _write(out, obj, extra, table, header, trace, analysis, fit, args.target, cplot)
@@ -169,28 +180,112 @@ def _default(o):
     return str(o)
 
 
+def _progress_printer():
+    """``say(message)``: one progress line on stderr with the time since the command started (never stdout,
+    so ``--json`` stays one JSON object)."""
+    t0 = time.perf_counter()
+
+    def say(message: str) -> None:
+        print(f"wiebe [{time.perf_counter() - t0:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def _pegging_summary(obj, analysis) -> dict:
+    """The two pegging numbers, each named for what it is (result.json ``pegging``)."""
+    chk = analysis.pegging
+    out = {"offset_used_bar": obj["pegging_offset_bar"],
+           "offset_used_source": ("fitted by the single-zone pressure model" if obj["target"] == "pressure" else
+                                  "pegging check" if chk is not None and chk.detected else "none (trace as measured)"),
+           "check_offset_bar": None, "check_method": None, "check_threshold_bar": None, "check_significant": None,
+           "applied_to_heat_release_bar": 0.0}
+    if chk is not None:
+        out.update(check_offset_bar=chk.applied.offset_Pa / 1e5, check_method=chk.applied.method,
+                   check_threshold_bar=None if chk.threshold_Pa is None else chk.threshold_Pa / 1e5,
+                   check_significant=bool(chk.detected),
+                   applied_to_heat_release_bar=chk.applied.offset_Pa / 1e5 if chk.detected else 0.0)
+    return out
+
+
+def _add_checks(obj, extra, analysis, say, *, trace=None, fitted=None) -> None:
+    """Warnings (energy balance plausibility) into ``obj["warnings"]``, printed on stderr; pegging summary.
+
+    With a pressure fit (``fitted``: its SingleZoneParams) an energy warning also says what the apparent
+    heat release becomes with the pegging and TDC offsets the fit estimates (a TDC phase error of 1 deg
+    changes it by 5-10 %), so the user sees whether the trace's TDC or pegging explains it."""
+    from jturbo.combustion import heat_release as hr
+    from jturbo.combustion.wiebe import param_unit
+
+    warnings = hr.energy_balance_warnings(extra["energy_balance"])
+    if warnings and fitted is not None and trace is not None:
+        dp, dt = float(fitted.pegging_offset_Pa), float(fitted.tdc_offset_deg)
+        again = hr.analyze_trace(trace.replace(pressure_Pa=np.asarray(trace.pressure_Pa) + dp), peg=None,
+                                 tdc_shift_deg=dt)
+        ratio = again.q_apparent_J / again.fuel_energy_J
+        for w in warnings:
+            w["ratio_with_fitted_offsets"] = ratio
+            w["message"] += (f" (with the pegging offset {dp / 1e5:+.3f} bar and the TDC offset {dt:+.2f} deg that the "
+                             f"pressure fit estimates it is {100 * ratio:.4g} %)")
+    for w in warnings:
+        print(f"wiebe: {'ERROR' if w['level'] == 'error' else 'warning'}: {w['message']}", file=sys.stderr, flush=True)
+    obj["warnings"] = warnings
+    extra["pegging"] = _pegging_summary(obj, analysis)
+    extra["param_units"] = {k: param_unit(k) for k in obj["params"]}
+    say("writing result.json, fit.csv and the figures")
+
+
+def _fmt_param(name: str, value: float, std: float | None = None) -> str:
+    from jturbo.combustion.wiebe import PARAM_UNITS
+
+    unit, meaning = PARAM_UNITS[name]
+    sd = "" if std is None or not np.isfinite(std) else f" +- {std:.3g}"
+    return f"  {name:11s} {value:10.5g}{sd:12s} {unit:9s} {meaning}"
+
+
 def _report(obj, extra, converged, out) -> str:
+    """The text report: every parameter with its unit, both pegging numbers named, the energy balance."""
     lines = [f"Wiebe identification: {obj['model']} Wiebe, target {obj['target']}, window "
              f"{extra['window_deg'][0]:g}...{extra['window_deg'][1]:g} deg"
              + ("" if converged else "  [FIT DID NOT CONVERGE]")]
+    std = extra.get("fit", {}).get("param_std", {}) or {}
+    lines.append(f"  {'parameter':11s} {'value':>10s}{'':12s} {'unit':9s} meaning")
     for k, v in obj["params"].items():
-        lines.append(f"  {k:12s} {v:12.5g}")
+        lines.append(_fmt_param(k, v, std.get(f"wiebe.{k}", std.get(k))))
     if obj["rmse_kPa"] is not None:
         lines.append(f"  pressure RMSE {obj['rmse_kPa']:.2f} kPa, R2 {obj['r2']:.6f}")
     else:
         lines.append(f"  burned-fraction R2 {obj['r2']:.6f}")
-    lines.append(f"  compression ratio (eff) {obj['compression_ratio_eff']:.3f}, pegging offset "
-                 f"{obj['pegging_offset_bar']:+.3f} bar")
+    f = extra.get("fit", {})
+    peg = extra.get("pegging", {})
+    if obj["target"] == "pressure":
+        lines.append(f"  single-zone model: effective compression ratio {obj['compression_ratio_eff']:.3f} -, "
+                     f"TDC offset {f['tdc_offset_deg']:+.2f} deg, total heat {f['q_total_J']:.1f} J, "
+                     f"pressure at the window start {f['p_start_bar']:.3f} bar")
+        lines.append(f"  pegging offset fitted by the single-zone model: {obj['pegging_offset_bar']:+.3f} bar "
+                     "(added to the measured pressure in the fit)")
+    else:
+        lines.append(f"  compression ratio (engine file) {obj['compression_ratio_eff']:.3f} -; pegging offset "
+                     f"added to the measured pressure: {obj['pegging_offset_bar']:+.3f} bar ({peg.get('offset_used_source')})")
+    if extra.get("pegging_check"):
+        lines.append(f"  pegging check of the heat-release analysis: {extra['pegging_check']}")
+        if obj["target"] == "pressure" and peg.get("check_offset_bar") is not None:
+            used = (f"the check's offset {peg['applied_to_heat_release_bar']:+.3f} bar" if peg["check_significant"]
+                    else "the trace as measured")
+            lines.append("  (two estimates of one offset: the fit's jointly with compression ratio, TDC offset and burn "
+                         "over the whole window, the check's from the compression stroke alone; the heat release and "
+                         f"energy balance below use {used})")
     a = extra["analysis"]
     imep = "n/a (partial cycle)" if a["imep_net_bar"] is None else f"{a['imep_net_bar']:.3f} bar"
     lines.append(f"  IMEP net {imep}; window IMEP {a['imep_window_bar']:.3f} bar; p_max {a['p_max_bar']:.2f} bar at "
                  f"{a['theta_p_max_deg']:.2f} deg; CA10/50/90 {a['CA10_deg']:.2f}/{a['CA50_deg']:.2f}/{a['CA90_deg']:.2f} deg")
     e = extra["energy_balance"]
     if e.get("fuel_energy_J"):
-        lines.append(f"  energy: fuel {e['fuel_energy_J']:.1f} J, apparent heat release {e['q_apparent_J']:.1f} J "
-                     f"({100 * e['q_apparent_over_fuel']:.1f} %), indicated work ({e['work_basis']}) "
-                     f"{e['indicated_work_J']:.1f} J ({100 * e['indicated_efficiency']:.1f} %)")
-    if extra.get("pegging_check"):
-        lines.append(f"  {extra['pegging_check']}")
+        flag = {"warning": "  [> 100 % of the fuel energy: see the warning]",
+                "error": "  [IMPOSSIBLE: see the error]"}
+        levels = {w["level"] for w in obj.get("warnings", []) if w["code"].startswith("apparent_heat_release")}
+        mark = flag["error"] if "error" in levels else flag["warning"] if "warning" in levels else ""
+        lines.append(f"  energy: fuel {e['fuel_energy_J']:.1f} J, apparent heat release {e['q_apparent_J']:.4g} J "
+                     f"({100 * e['q_apparent_over_fuel']:.4g} %){mark}, indicated work ({e['work_basis']}) "
+                     f"{e['indicated_work_J']:.4g} J ({100 * e['indicated_efficiency']:.4g} %)")
     lines.append(f"wrote {out}/result.json, fit.csv, pressure.png, logpv.png, heat_release.png, fit.png")
     return "\n".join(lines)

@@ -173,16 +173,24 @@ def _single_start_from_curve(th, x):
 
 
 def fit_burned_fraction(theta_deg, xb, *, model: str = "single", window=None, fit_a: bool = False,
-                        max_steps: int = 300) -> WiebeCurveFit:
-    """Least-squares Wiebe fit to a burned-fraction curve (deterministic starts, module docstring)."""
+                        max_steps: int = 300, progress=None) -> WiebeCurveFit:
+    """Least-squares Wiebe fit to a burned-fraction curve (deterministic starts, module docstring).
+
+    ``progress(message)``: called before and after the (single) solve, with the best cost; None: silent.
+    """
     _check_model(model)
+    say = progress if progress is not None else (lambda message: None)
     th, x = _window(theta_deg, xb, window)
     w0 = _single_start_from_curve(th, x)
     data = CurveData(jnp.asarray(th), jnp.asarray(x), 1.0)
     starts = [w0] if model == "single" else [_sanitize_wiebe(double_from_single(w0, b, r)) for b, r in DOUBLE_STARTS]
+    say(f"fit stage 1/1: {len(starts)} start(s), up to {max_steps} LM steps")
+    t0 = time.perf_counter()
     res = fit_batch(_burned_residual, _stack(starts), data, data_in_axes=None, transform=WIEBE_TRANSFORMS[model],
                     free=_wiebe_free(model, fit_a), max_steps=max_steps)
     _, best = _best_of(res)
+    say(f"fit stage 1/1 done in {time.perf_counter() - t0:.1f} s: best cost {float(best.cost):.4g} "
+        f"(burned-fraction RMSE {np.sqrt(2.0 * float(best.cost) / th.size):.3g})")
     w = type(starts[0])(*[float(v) for v in best.params])
     yfit = np.asarray(burned_fraction(w, th))
     return WiebeCurveFit(model, "burned", w, None, float(np.sqrt(np.mean((yfit - x) ** 2))), _r2(x, yfit), best,
@@ -395,7 +403,7 @@ def fit_pressure(trace: PressureTrace, *, model: str = "double", window_deg=(-11
                  T_start_K: float | None = None, T_wall_K: float | None = None, starts=None,
                  pegging_start_Pa: float = 0.0, explore_steps: int = 40,
                  oversample: int = DEFAULT_OVERSAMPLE, n_picard: int = DEFAULT_PICARD, max_steps: int = 400,
-                 throw: bool = False) -> PressureFit:
+                 throw: bool = False, progress=None) -> PressureFit:
     """Fit a Wiebe burn through the single-zone model to the measured pressure in ``window_deg``.
 
     The trace must hold a single (closed-part) cycle with geometry and speed. ``estimate`` chooses the
@@ -405,9 +413,12 @@ def fit_pressure(trace: PressureTrace, *, model: str = "double", window_deg=(-11
     all starts for ``explore_steps`` LM steps, then the two best of them and deterministic variants of
     them (:func:`_variants`) to convergence (``max_steps``). ``pegging_start_Pa``: start value of the pegging offset (e.g. from
     :func:`~jturbo.combustion.pegging.detect_pegging`). All starts are solved as one vmapped batch; the
-    lowest cost is returned.
+    lowest cost is returned. ``progress(message)``: called at the start and end of each of the two
+    stages (the end with the best cost = 0.5 sum((p_model - p_meas)/1 bar)^2 and the RMSE it means);
+    None: silent.
     """
     _check_model(model)
+    say = progress if progress is not None else (lambda message: None)
     tw = trace.window(*window_deg)
     th = np.asarray(tw.crank_angle_deg, float)
     p = np.asarray(tw.pressure_Pa, float)
@@ -417,10 +428,20 @@ def fit_pressure(trace: PressureTrace, *, model: str = "double", window_deg=(-11
     B = len(p0s)
     ones = np.ones((B, p.size))
     t0 = time.perf_counter()
+
+    def stage_done(k, res, t_start):
+        c = float(np.nanmin(np.where(np.isfinite(np.asarray(res.cost)), np.asarray(res.cost), np.nan))) \
+            if np.any(np.isfinite(np.asarray(res.cost))) else float("nan")
+        say(f"fit stage {k}/2 done in {time.perf_counter() - t_start:.1f} s: best cost {c:.4g} bar^2 "
+            f"(pressure RMSE {100.0 * np.sqrt(2.0 * c / p.size):.3g} kPa)")
+
     # phase 1: every start with a short budget; phase 2: the two best and deterministic variants of them
     # (same batch size, so the same compiled kernel), run to convergence
+    say(f"fit stage 1/2: {B} starts, {min(explore_steps, max_steps)} LM steps each (the first call compiles the "
+        "single-zone model)")
     res1 = _solve_pressure(model, estimate, p0s, [data] * B, ones, oversample, n_picard, heat_transfer,
                            min(explore_steps, max_steps))
+    stage_done(1, res1, t0)
     i1, _ = _best_of(res1)
     costs1 = np.where(np.isfinite(np.asarray(res1.cost)), np.asarray(res1.cost), np.inf)
     order = [int(k) for k in np.argsort(costs1) if np.isfinite(costs1[k])] or [0]
@@ -430,7 +451,10 @@ def fit_pressure(trace: PressureTrace, *, model: str = "double", window_deg=(-11
     for j in range(B):
         base, k = top[j % len(top)], j // len(top)
         p0s2.append(base if k == 0 else _variants(base, k)[k - 1])
+    say(f"fit stage 2/2: the {len(top)} best start(s) and {B - len(top)} variants, up to {max_steps} LM steps")
+    t2 = time.perf_counter()
     res = _solve_pressure(model, estimate, p0s2, [data] * B, ones, oversample, n_picard, heat_transfer, max_steps)
+    stage_done(2, res, t2)
     wall = time.perf_counter() - t0
     i, best = _best_of(res)
     params = _params_from(best.params, model)

@@ -282,7 +282,7 @@ class HeatReleaseAnalysis:
 def analyze_trace(trace: PressureTrace, *, peg: str | None = "auto", gamma="auto", window_deg=None,
                   tdc_shift_deg: float = 0.0, sg_window: int | None = None, sg_order: int = 3,
                   T_ref_K: float | None = None, theta_ref_deg: float | None = None, lam=None,
-                  burn_search_deg=None) -> HeatReleaseAnalysis:
+                  burn_search_deg=None, progress=None) -> HeatReleaseAnalysis:
     """Analyse a single-cycle trace (module docstring).
 
     Args:
@@ -296,7 +296,10 @@ def analyze_trace(trace: PressureTrace, *, peg: str | None = "auto", gamma="auto
         sg_window: Savitzky-Golay window in samples (default: the odd number closest to 3 deg).
         theta_ref_deg: angle of the reference state for m R (default IVC if known, else the window start).
         burn_search_deg: where the burned-fraction extrema are sought (default: the window).
+        progress: ``progress(message)`` called at the start of each stage (pegging check, heat release)
+            and with its outcome (e.g. the CLI prints the lines on stderr); None: silent.
     """
+    say = progress if progress is not None else (lambda message: None)
     g = trace.require_geometry()
     if trace.cycle is not None:
         trace = trace.mean_cycle()
@@ -306,6 +309,7 @@ def analyze_trace(trace: PressureTrace, *, peg: str | None = "auto", gamma="auto
     notes = []
     check = None
     if peg is not None:
+        say("pegging check (intake BDC / polytropic compression)")
         check = detect_pegging(th_all, p_all, g, op.intake_pressure_Pa)
         if peg == "always" or (peg == "auto" and check.detected):
             p_all = p_all + check.applied.offset_Pa
@@ -330,6 +334,8 @@ def analyze_trace(trace: PressureTrace, *, peg: str | None = "auto", gamma="auto
     if isinstance(gamma, str) and mass_R is None:
         raise JturboError("gamma='T' needs a reference gas temperature (T_ref_K, or intake/initial temperature "
                           "in the engine file)")
+    say(f"apparent heat release on {th[0]:g}...{th[-1]:g} deg ({th.size} samples, "
+        f"{'gamma(T)' if isinstance(gamma, str) else f'gamma {gamma:g}'})")
     hrr, ps, T = apparent_heat_release_rate(th, p, g, gamma=gamma, window=sg_window, order=sg_order,
                                             mass_R=mass_R, lam=lam)
     hrr = np.asarray(hrr)
@@ -345,6 +351,43 @@ def analyze_trace(trace: PressureTrace, *, peg: str | None = "auto", gamma="auto
         gamma=gamma, soc_deg=soc, eoc_deg=eoc, burn_angles_deg=ca, q_apparent_J=float(Q[i1] - Q[i0]),
         imep=im, p_max_Pa=pmax, theta_p_max_deg=thmax, pegging=check, tdc_shift_deg=float(tdc_shift_deg),
         fuel_energy_J=op.fuel_energy_J, notes=tuple(notes))
+
+
+#: apparent heat release above this fraction of the fuel energy is reported as a warning (physically impossible)
+Q_APPARENT_WARN_RATIO = 1.0
+#: ... and above this one as an error-level warning (no measurement error explains it: wrong units)
+Q_APPARENT_ERROR_RATIO = 1.5
+
+
+def energy_balance_warnings(balance: dict) -> list[dict]:
+    """Plausibility of an :func:`energy_balance`: ``[{"level", "code", "message"}]`` (empty when plausible).
+
+    The apparent heat release is the first-law heat release *net of* the wall heat loss (and of crevice
+    and blow-by losses), so it cannot exceed the chemical energy of the fuel, m_f LHV, even with complete
+    combustion. Above ``Q_APPARENT_WARN_RATIO`` (1.0) x the fuel energy: level ``"warning"`` (a
+    measurement or set-up error of some per cent: fuel mass or LHV, pegging, TDC phasing, gamma, the
+    compression ratio); above ``Q_APPARENT_ERROR_RATIO`` (1.5): level ``"error"`` - no such error explains
+    it; the likely cause is an engine geometry in wrong units (e.g. a bore given in m that holds a value in
+    mm scales the volume by 1e9). No fuel energy: no check.
+    """
+    fe, q = balance.get("fuel_energy_J"), balance.get("q_apparent_J")
+    if not fe or q is None or not np.isfinite(q):
+        return []
+    ratio = q / fe
+    head = (f"apparent heat release {q:.4g} J is {100 * ratio:.4g} % of the fuel energy {fe:.4g} J "
+            f"(m_f LHV)")
+    if ratio > Q_APPARENT_ERROR_RATIO:
+        return [{"level": "error", "code": "apparent_heat_release_far_above_fuel_energy", "ratio": ratio,
+                 "message": f"{head}, more than {Q_APPARENT_ERROR_RATIO:g} x: impossible, and far beyond any "
+                            "measurement error; the engine geometry is probably in wrong units (bore, stroke or "
+                            "conrod length in m holding mm values?) - check the engine file's unit column, then "
+                            "the fuel mass and LHV units; the heat-release results are not meaningful"}]
+    if ratio > Q_APPARENT_WARN_RATIO:
+        return [{"level": "warning", "code": "apparent_heat_release_above_fuel_energy", "ratio": ratio,
+                 "message": f"{head}: physically impossible, since the apparent heat release is net of the "
+                            "wall heat loss; check the fuel mass and LHV, the pegging, the TDC phasing, gamma "
+                            "and the compression ratio"}]
+    return []
 
 
 def energy_balance(analysis: HeatReleaseAnalysis, *, wall_heat_J: float | None = None) -> dict:

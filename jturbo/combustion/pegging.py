@@ -123,6 +123,7 @@ class PeggingCheck:
     applied: PeggingResult
     candidates: tuple[PeggingResult, ...]
     message: str
+    threshold_Pa: float | None = None     # |offset| above this is significant (detected)
 
 
 def detect_pegging(theta_deg, p_Pa, geometry: EngineGeometry | None, p_intake_Pa: float | None, *,
@@ -147,15 +148,36 @@ def detect_pegging(theta_deg, p_Pa, geometry: EngineGeometry | None, p_intake_Pa
         cands.append(poly)
     if not cands:
         raise JturboError("cannot peg the trace: it covers neither intake BDC (with a known intake pressure) "
-                          f"nor the compression window {compression_window_deg} deg (with a known geometry)")
+                          f"nor the compression window {compression_window_deg[0]:g}...{compression_window_deg[1]:g} deg "
+                          "(with a known geometry)")
     applied = intake if intake is not None else poly
     ref = applied.reference_Pa if applied.reference_Pa is not None else float(
         np.mean(p[(th >= compression_window_deg[0]) & (th <= compression_window_deg[0] + 5)]) + applied.offset_Pa)
-    detected = abs(applied.offset_Pa) > max(PEGGING_ABS_TOL_PA, PEGGING_REL_TOL * abs(ref))
-    parts = [f"{c.method}: offset {c.offset_Pa / 1e5:+.3f} bar" for c in cands]
-    msg = ("pegging offset detected and corrected (" if detected else "no significant pegging offset (") + \
-        "; ".join(parts) + f"; applied {applied.method})"
-    return PeggingCheck(bool(detected), applied, tuple(cands), msg)
+    threshold = max(PEGGING_ABS_TOL_PA, PEGGING_REL_TOL * abs(ref))
+    detected = abs(applied.offset_Pa) > threshold
+    msg = _check_message(bool(detected), applied, cands, threshold)
+    return PeggingCheck(bool(detected), applied, tuple(cands), msg, float(threshold))
+
+
+def describe(r: PeggingResult) -> str:
+    """One pegging estimate in words, e.g. ``"polytropic (n = 1.35 on -100...-60 deg) -0.001 bar"``."""
+    if r.method == "intake_bdc":
+        how = f"intake BDC (intake pressure {r.reference_Pa / 1e5:.3f} bar)"
+    else:
+        lo, hi = r.window_deg if r.window_deg is not None else (float("nan"), float("nan"))
+        how = (f"polytropic ({'estimated ' if r.method == 'polytropic_n_estimated' else ''}n = "
+               f"{r.polytropic_n:.3g} on {lo:g}...{hi:g} deg)")
+    return f"{how} {r.offset_Pa / 1e5:+.3f} bar"
+
+
+def _check_message(detected: bool, applied: PeggingResult, cands, threshold_Pa: float) -> str:
+    others = [describe(c) for c in cands if c is not applied]
+    tail = f" (other estimate: {'; '.join(others)})" if others else ""
+    if detected:
+        return (f"pegging offset detected and corrected: {describe(applied)} added to the measured pressure "
+                f"(above the significance threshold {threshold_Pa / 1e5:.3f} bar){tail}")
+    return (f"no significant pegging offset: the pegging check's estimate {describe(applied)} is below the "
+            f"significance threshold {threshold_Pa / 1e5:.3f} bar, so the trace is analysed as measured{tail}")
 
 
 def tdc_offset_symmetry(theta_deg, p_Pa, *, band_deg=(2.0, 30.0), search_deg=5.0,

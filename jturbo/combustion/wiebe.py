@@ -51,6 +51,31 @@ ONSET_WIDTH = 1e-3
 _U_MIN = -30.0
 
 
+#: unit and meaning of every Wiebe parameter as :func:`jturbo.combustion.fit.wiebe_to_dict` names it
+#: (angles in crank-angle degrees after TDC; ``theta_s_d``/``duration_d`` are derived for a double Wiebe)
+PARAM_UNITS: dict[str, tuple[str, str]] = {
+    "theta_s": ("deg ATDC", "start of combustion (double: of the premixed stage)"),
+    "duration": ("deg", "burn duration (x = 0.999 at theta_s + duration for a = ln 1000)"),
+    "n": ("-", "form exponent"),
+    "a": ("-", "efficiency parameter (held at ln 1000 = 6.908 unless fitted)"),
+    "delay": ("deg", "diffusion-stage start after the premixed start"),
+    "duration_p": ("deg", "premixed-stage duration"),
+    "extra": ("deg", "diffusion-stage duration minus premixed-stage duration"),
+    "n_p": ("-", "premixed-stage form exponent"),
+    "n_d": ("-", "diffusion-stage form exponent"),
+    "beta": ("-", "premixed fraction of the fuel energy (0...1)"),
+    "theta_s_d": ("deg ATDC", "diffusion-stage start (theta_s + delay)"),
+    "duration_d": ("deg", "diffusion-stage duration (duration_p + extra)"),
+}
+
+
+def param_unit(name: str) -> str:
+    """Unit of a Wiebe parameter (:data:`PARAM_UNITS`); raises for an unknown name."""
+    if name not in PARAM_UNITS:
+        raise JturboError(f"unknown Wiebe parameter '{name}' (known: {', '.join(PARAM_UNITS)})")
+    return PARAM_UNITS[name][0]
+
+
 class SingleWiebe(NamedTuple):
     """Single Wiebe parameters: start theta_s [deg], duration [deg], form exponent n, efficiency a."""
 
