@@ -36,7 +36,7 @@ def check_surge_points(points: np.ndarray, *, path=None, lines=None, line=None, 
         bad = np.flatnonzero(test(points[:, j]))
         if bad.size:
             i = int(bad[0])
-            raise MapValidationError(f"surge-line point {i + 1}: value {points[i, j]!r} is out of range",
+            raise MapValidationError(f"surge-line point {i + 1}: value {points[i, j]:.10g} is out of range",
                                      column=col, expected=expected, **where(i))
 
 

@@ -118,7 +118,7 @@ def read_timeseries(path, *, required=(), max_gap_factor: float | None = MAX_GAP
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise _err(f"time {t[i]!r} s does not increase (previous row {t[i - 1]!r} s)", path,
+        raise _err(f"time {t[i]:.10g} s does not increase (previous row {t[i - 1]:.10g} s)", path,
                    line=rows[i][0], row=i + 1, column=TIME, expected="strictly increasing time")
     if max_gap_factor is not None and dt.size >= 2:
         med = float(np.median(dt))
