@@ -20,6 +20,23 @@
 ``--solver-study`` adds the measured comparison of explicit (Tsit5, Dopri5, Bosh3) and implicit
 (Kvaerno5) solvers on the experiments. Everything here is synthetic: there is no public measured
 actuator data.
+
+Verdict. Each identification (the frictionless fit of step 2 and the Dahl fit of step 3) ends with one
+line: how many parameters are recovered (criterion: ``|identified - reference| <= max(5 % of the
+reference, 3 standard errors)``; parameters held fixed are not judged), which are not and by how much,
+and ``identification PASSED`` or ``FAILED on this synthetic experiment``. A parameter that misses the
+criterion is not automatically a failure of the fit: the linearised standard error understates the
+uncertainty of a parameter the experiment hardly excites. The verdict therefore also compares the
+noise-normalised residual sum of squares at the *reference* parameters (initial tank pressure 32 kPa,
+as generated) with that of the fit: if ``RSS(reference) - RSS(fit)`` is below the 99 % quantile of
+chi-square with as many degrees of freedom as free parameters, the data cannot tell the reference from
+the estimate - the missed parameters are *not identifiable from this experiment*, the verdict says so
+and PASSES; if the reference fits better than the estimate, the fit stopped in a local minimum
+(FAILED); otherwise the estimate is biased (FAILED). Progress (each stage, each experiment written,
+each fit with its cost and time) goes to stderr.
+
+Exit code: 0 when every identification verdict passed and the fit converged; 1 otherwise (all results
+are still written); 2 when ``OUT/summary.json`` exists without ``--force``.
 """
 
 from __future__ import annotations
@@ -32,18 +49,133 @@ from pathlib import Path
 
 import numpy as np
 
+#: recovery criterion: |identified - reference| <= max(REL_TOL |reference|, STD_TOL standard errors)
+REL_TOL = 0.05
+STD_TOL = 3.0
+#: the reference is "as good as the estimate" when RSS(reference) - RSS(fit) is below this chi-square quantile
+CHI2_LEVEL = 0.99
+
 
 def _table(fit, ref):
+    """Rows (name, identified, reference, std, relative error, ok); ok None: no reference, or held fixed."""
     rows = []
+    free = set(getattr(fit, "free_names", fit.params))
     for k, v in fit.params.items():
         r = ref.get(k)
         sd = fit.param_std[k]
         if r is None:
             rows.append((k, v, None, sd, None, None))
             continue
-        tol = max(0.05 * abs(r), 3 * sd)
-        rows.append((k, v, r, sd, abs(v - r) / abs(r), abs(v - r) <= tol))
+        rel = abs(v - r) / abs(r)
+        if k not in free:
+            rows.append((k, v, r, sd, rel, None))
+            continue
+        tol = max(REL_TOL * abs(r), STD_TOL * sd)
+        rows.append((k, v, r, sd, rel, abs(v - r) <= tol))
     return rows
+
+
+def _correlations(fit) -> dict:
+    """name -> (most correlated other parameter, correlation), from the fit's covariance (free parameters)."""
+    cov = getattr(fit, "covariance", None)
+    if cov is None:
+        return {}
+    names = list(fit.free_names)
+    c = np.asarray(cov, float)[: len(names), : len(names)]
+    sd = np.sqrt(np.clip(np.diag(c), 1e-300, None))
+    corr = c / np.outer(sd, sd)
+    out = {}
+    for i, k in enumerate(names):
+        row = np.abs(corr[i]).copy()
+        row[i] = -1.0
+        j = int(np.argmax(row))
+        out[k] = (names[j], float(corr[i, j]))
+    return out
+
+
+def chi2_quantile(level: float, dof: int) -> float:
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(level, dof))
+
+
+def identification_verdict(rows, *, what: str, converged: bool = True, rss_fit: float | None = None,
+                           rss_reference: float | None = None, n_free: int | None = None,
+                           correlations: dict | None = None, level: float = CHI2_LEVEL) -> dict:
+    """The overall verdict of one identification on synthetic data with a known reference (module docstring).
+
+    ``rows`` from :func:`_table`; ``rss_fit``/``rss_reference``: noise-normalised residual sums of squares
+    at the estimate and at the reference parameters; ``n_free``: free parameters (the chi-square degrees
+    of freedom). Returns ``{"passed", "line", "recovered", "judged", "not_recovered", "identifiability",
+    ...}``; ``line`` is the one-line verdict to print.
+    """
+    judged = [r for r in rows if r[5] is not None]
+    missed = [r for r in judged if not r[5]]
+    corr = correlations or {}
+    crit = (f"criterion |identified - reference| <= max({100 * REL_TOL:g} % of the reference, "
+            f"{STD_TOL:g} standard errors)")
+    parts = [f"{what}: recovered {len(judged) - len(missed)}/{len(judged)} parameters ({crit})"]
+    out = {"recovered": len(judged) - len(missed), "judged": len(judged),
+           "not_recovered": {r[0]: r[4] for r in missed}, "criterion": crit, "identifiability": None}
+    if missed:
+        items = []
+        for k, v, ref, sd, rel, _ in missed:
+            c = f"; correlation {corr[k][1]:+.3f} with {corr[k][0]}" if k in corr else ""
+            items.append(f"{k} {100 * rel:.3g} % off ({v:.4g} vs {ref:.4g}, std {sd:.2g}{c})")
+        parts.append("NOT recovered: " + ", ".join(items))
+    passed = bool(converged) and not missed
+    reason = "" if converged else "the fit did not converge"
+    if missed and rss_fit is not None and rss_reference is not None and n_free:
+        d = float(rss_reference - rss_fit)
+        q = chi2_quantile(level, int(n_free))
+        out.update(delta_rss_reference=d, chi2_threshold=q, chi2_level=level, n_free=int(n_free))
+        if d < -1e-6 * max(abs(rss_fit), 1.0):
+            out["identifiability"] = "local_minimum"
+            reason = (f"the reference parameters fit the data better than the estimate (RSS {rss_reference:.6g} < "
+                      f"{rss_fit:.6g}): the fit stopped in a local minimum")
+        elif d <= q:
+            out["identifiability"] = "not_identifiable"
+            passed = bool(converged)
+            names = ", ".join(r[0] for r in missed)
+            parts.append(f"the reference parameters explain the data as well as the estimate (RSS increase {d:.3g} "
+                         f"< chi-square {100 * level:g} % quantile {q:.3g} for {n_free} free parameters): {names} "
+                         "not identifiable from this experiment (an identifiability limit of the experiment, not a "
+                         "failure of the fit)")
+        else:
+            out["identifiability"] = "biased"
+            reason = (f"the data exclude the reference (RSS increase {d:.3g} > chi-square {100 * level:g} % quantile "
+                      f"{q:.3g} for {n_free} free parameters): the estimate is biased")
+    elif missed:
+        reason = "parameters not recovered"
+    if passed:
+        tail = "identification PASSED on this synthetic experiment"
+        if out["identifiability"] == "not_identifiable":
+            tail += f" ({len(missed)} parameter(s) not identifiable from it)"
+    else:
+        tail = f"identification FAILED on this synthetic experiment ({reason})"
+    parts.append("verdict: " + tail)
+    out.update(passed=passed, line="; ".join(parts))
+    return out
+
+
+def _reference_rss(I, fit, reference: dict, p_tank0_kPa: float = 32.0) -> float:
+    """Noise-normalised RSS of the model at the reference parameters on the fit's data (the synthetic
+    experiments start at ``p_tank0_kPa``), with the same compiled residual as the fit's covariance."""
+    params = {k: float(reference[k]) for k in fit.params}
+    r, _, _ = I.covariance_at(params, np.full(len(fit.p_tank0_kPa), p_tank0_kPa), fit.data, fit.free_names)
+    return float(np.asarray(r) @ np.asarray(r))
+
+
+class Progress:
+    """Progress lines on stderr with the time since the start: ``progress("stage 2/6: ...")``."""
+
+    def __init__(self, stream=None):
+        self.t0 = time.perf_counter()
+        self.stream = stream
+
+    def __call__(self, message: str) -> None:
+        print(f"wastegate_identify [{time.perf_counter() - self.t0:6.1f} s] {message}",
+              file=self.stream or sys.stderr, flush=True)
 
 
 def _print_table(rows, title):
@@ -52,7 +184,8 @@ def _print_table(rows, title):
     for k, v, r, sd, rel, ok in rows:
         rs = f"{r:10.4g}" if r is not None else f"{'-':>10s}"
         rel_s = f"{100 * rel:7.2f}%" if rel is not None else f"{'-':>8s}"
-        print(f"{k:15s} {v:12.5g} {rs} {sd:10.3g} {rel_s}  {'' if ok is None else ('yes' if ok else 'NO')}")
+        mark = ("fixed" if r is not None else "") if ok is None else ("yes" if ok else "NO")
+        print(f"{k:15s} {v:12.5g} {rs} {sd:10.3g} {rel_s}  {mark}")
 
 
 def solver_study(experiments, params, consts):
@@ -95,6 +228,9 @@ def main(argv=None) -> int:
     ap.add_argument("--solver-study", action="store_true", help="compare explicit and implicit solvers")
     ap.add_argument("--force", action="store_true", help="replace existing outputs")
     args = ap.parse_args(argv)
+    say = Progress()
+    n_stages = 6 if args.solver_study else 5
+    say(f"stage 1/{n_stages}: importing jturbo (JAX) and generating the SYNTHETIC reference experiments")
 
     import jax.numpy as jnp
 
@@ -127,29 +263,56 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     exps = R.reference_experiments(duration_s=duration, seed=0)
     exps_dahl = R.reference_experiments(duration_s=duration, seed=100, dahl=True)
-    for ts in exps + exps_dahl:
+    for k, ts in enumerate(exps + exps_dahl):
         tag = "dahl_" if ts.meta["dahl_friction"] == "yes" else ""
-        write_timeseries(ts, out / "data" / f"synthetic_{tag}{ts.meta['experiment']}.csv", overwrite=args.force)
+        name = f"synthetic_{tag}{ts.meta['experiment']}.csv"
+        write_timeseries(ts, out / "data" / name, overwrite=args.force)
+        say(f"  experiment {k + 1}/{len(exps) + len(exps_dahl)} written: data/{name} ({duration:g} s)")
     timings["generate_s"] = time.perf_counter() - t0
 
+    def sub(message):
+        say(f"    {message}")
+
+    def timed_fit(label, fn):
+        say(f"  {label} ...")
+        t = time.perf_counter()
+        f = fn()
+        say(f"  {label}: done in {time.perf_counter() - t:.1f} s, cost {f.cost:.6g}, converged={f.converged}")
+        return f
+
     # 2. identification
+    say(f"stage 2/{n_stages}: joint identification of {len(I.param_names(False))} parameters from {len(exps)} "
+        "experiments (the first fit compiles the ODE solver and its Jacobian)")
     t0 = time.perf_counter()
-    fit = I.identify(exps, output_step_s=step)
+    fit = timed_fit("frictionless fit", lambda: I.identify(exps, output_step_s=step, progress=sub))
     timings["identify_s"] = time.perf_counter() - t0
     rows = _table(fit, R.REFERENCE_PARAMS)
     _print_table(rows, f"identification from {len(exps)} SYNTHETIC experiments ({duration:g} s each): "
                        f"converged={fit.converged} ({fit.termination}), rmse " +
                  ", ".join(f"{k} {v:.4g}" for k, v in fit.rmse.items()))
+    v0 = identification_verdict(rows, what="identification", converged=fit.converged, rss_fit=fit.rss,
+                                rss_reference=_reference_rss(I, fit, R.REFERENCE_PARAMS)
+                                if any(r[5] is False for r in rows) else None,
+                                n_free=fit.n_params, correlations=_correlations(fit))
+    print(v0["line"])
     summary["identification"] = {**fit.to_dict(), "all_within_tolerance": bool(all(r[5] for r in rows)),
-                                 "relative_errors": {r[0]: r[4] for r in rows}}
+                                 "relative_errors": {r[0]: r[4] for r in rows}, "verdict": v0}
 
     # 3. hysteresis
+    say(f"stage 3/{n_stages}: hysteresis test on the reference data and on data WITH Dahl friction, then the "
+        "Dahl fit")
     t0 = time.perf_counter()
-    h0 = I.hysteresis_test(fit)
+    h0 = I.hysteresis_test(fit, progress=sub)
+    say(f"  score test on the reference data: needed={h0.needed}")
     # the frictionless fit of friction data only has to be good enough for the score test (it cannot
     # fit them anyway); the full Dahl fit that follows starts from it
-    fit_d0 = I.identify(exps_dahl, params0=fit.params, output_step_s=step, max_steps=40)
-    h1 = I.hysteresis_test(fit_d0, refit=True)
+    fit_d0 = timed_fit("frictionless fit of the Dahl data (40 steps, a start for the test)",
+                       lambda: I.identify(exps_dahl, params0=fit.params, output_step_s=step, max_steps=40,
+                                                  progress=sub))
+    say("  score test on the Dahl data and, if needed, the full Dahl fit (the slowest step) ...")
+    h1 = I.hysteresis_test(fit_d0, refit=True, progress=sub)
+    if h1.fit_with is not None:
+        say(f"  Dahl fit: cost {h1.fit_with.cost:.6g}, converged={h1.fit_with.converged}")
     timings["hysteresis_s"] = time.perf_counter() - t0
     print(f"\nhysteresis test, reference data: needed={h0.needed} (F={h0.F:.3g}, p={h0.p_value:.3g}, "
           f"F_c one-step {h0.fc_one_step_N:.3g} +- {h0.fc_std_N:.2g} N)")
@@ -159,9 +322,23 @@ def main(argv=None) -> int:
            if h1.fit_with is not None else "-"))
     summary["hysteresis_reference_data"] = h0.to_dict()
     summary["hysteresis_dahl_data"] = h1.to_dict()
+    verdicts = [v0]
     if h1.fit_with is not None:
-        _print_table(_table(h1.fit_with, R.REFERENCE_DAHL_PARAMS), "Dahl model fitted to the Dahl data")
-        summary["dahl_fit"] = h1.fit_with.to_dict()
+        fd = h1.fit_with
+        rows_d = _table(fd, R.REFERENCE_DAHL_PARAMS)
+        _print_table(rows_d, "Dahl model fitted to the Dahl data")
+        vd = identification_verdict(rows_d, what="Dahl identification", converged=fd.converged, rss_fit=fd.rss,
+                                    rss_reference=_reference_rss(I, fd, R.REFERENCE_DAHL_PARAMS)
+                                    if any(r[5] is False for r in rows_d) else None,
+                                    n_free=fd.n_params, correlations=_correlations(fd))
+        print(vd["line"])
+        verdicts.append(vd)
+        summary["dahl_fit"] = {**fd.to_dict(), "verdict": vd}
+    elif not h1.needed:
+        verdicts.append({"passed": False, "line": "Dahl identification: the hysteresis test missed the friction "
+                                                  "in the Dahl data; verdict: identification FAILED"})
+        print(verdicts[-1]["line"])
+    say("  figures of the identification")
 
     # figures of the identification
     for ts, pt0 in zip(exps, fit.p_tank0_kPa):
@@ -181,6 +358,7 @@ def main(argv=None) -> int:
                                title="Hysteresis check on data WITH Dahl friction"), "fig_4_09_hysteresis_dahl.png")
 
     # 4. compensator (identified model inverts, reference actuator is the plant)
+    say(f"stage 4/{n_stages}: voltage compensator with the identified model as the inverse model")
     t0 = time.perf_counter()
     model = {k: jnp.asarray(v) for k, v in fit.params.items()}
     plant = {k: jnp.asarray(v) for k, v in R.REFERENCE_PARAMS.items()}
@@ -194,6 +372,7 @@ def main(argv=None) -> int:
     fig(AP.plot_compensator(comp), "fig_4_13_compensator.png")
 
     # 5. controller
+    say(f"stage 5/{n_stages}: gain-scheduled PID design and the 80 Hz closed loop")
     t0 = time.perf_counter()
     design = CL.design_gain_schedule(model, consts, B.REFERENCE_BOOST)
     timings["design_s"] = time.perf_counter() - t0
@@ -237,12 +416,17 @@ def main(argv=None) -> int:
     fig(AP.plot_boost_voltage(rc, ru), "fig_4_17_voltage_disturbance.png")
 
     if args.solver_study:
+        say(f"stage 6/{n_stages}: solver study")
         print("\nsolver study (reference parameters, default tolerances 1e-6, against rtol 1e-9):")
         summary["solver_study"] = solver_study(exps, R.REFERENCE_PARAMS, consts)
     summary["timings_s"] = timings
+    passed = all(v["passed"] for v in verdicts)
+    summary["verdict"] = {"passed": passed, "lines": [v["line"] for v in verdicts]}
     atomic_write_text(summary_path, json.dumps(summary, indent=2, default=float) + "\n", overwrite=args.force)
     print(f"\nwrote {summary_path} and figures in {out}")
-    return 0 if fit.converged else 1
+    print(f"overall verdict: {'PASSED' if passed else 'FAILED'} ("
+          + "; ".join(v["line"].rsplit("verdict: ", 1)[-1] for v in verdicts) + ")")
+    return 0 if passed and fit.converged else 1
 
 
 if __name__ == "__main__":

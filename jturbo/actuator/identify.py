@@ -542,7 +542,7 @@ def covariance_at(params: dict, p_tank0, data: Dataset, free_names, *, dahl_xs=D
 def identify(series=None, *, dahl: bool = False, params0: dict | None = None, fixed=(),
              output_step_s: float = 0.005, consts: ActuatorConstants = REFERENCE_CONSTANTS,
              options: SolverOptions = SolverOptions(), max_steps: int = 200, raise_on_failure: bool = False,
-             dataset=None) -> ActuatorFit:
+             dataset=None, progress=None) -> ActuatorFit:
     """Fit all actuator parameters jointly to the experiments ``series`` (list of TimeSeries).
 
     ``params0`` (default :func:`initial_params`) in physical units; ``fixed`` names parameters held at
@@ -550,7 +550,10 @@ def identify(series=None, *, dahl: bool = False, params0: dict | None = None, fi
     (then ``series`` is only used for the starting values when ``params0`` is None). Returns an
     :class:`ActuatorFit` with standard errors from ``s^2 (J^T J)^-1``; ``converged=False`` (or
     :class:`FitError` with ``raise_on_failure``) when the fit failed or the Jacobian is rank deficient.
+    ``progress(message)`` is called before the Levenberg-Marquardt solve, before the covariance and at
+    the end (with the cost); None: silent.
     """
+    say = progress if progress is not None else (lambda message: None)
     names = param_names(dahl)
     if dataset is None:
         data, info = prepare_dataset(series, output_step_s=output_step_s, consts=consts)
@@ -570,8 +573,12 @@ def identify(series=None, *, dahl: bool = False, params0: dict | None = None, fi
     params0_tree = {"model": {k: jnp.asarray(float(p0[k])) for k in names}, "p_tank0": initial_tank_pressure(data)}
     free = {"model": {k: k not in fixed for k in names}, "p_tank0": True}
     residual = make_residual(consts=consts, dahl=dahl, options=options)
+    say(f"Levenberg-Marquardt on {len(names) - len(fixed)} parameters + {len(info.names)} initial tank pressures, "
+        f"{int(np.asarray(data.mask).sum())} residuals, up to {max_steps} steps")
     res = _least_squares(residual, params0_tree, data, transform=_transforms(names), free=free,
                          max_steps=max_steps)
+    say(f"Levenberg-Marquardt stopped after {int(res.n_steps)} steps ({res.termination}), cost "
+        f"{float(res.cost):.6g}; standard errors from the Jacobian")
     params = {k: float(v) for k, v in res.params["model"].items()}
     p_tank0 = np.asarray(res.params["p_tank0"], float)
     free_names = tuple(k for k in names if k not in fixed)
@@ -580,6 +587,7 @@ def identify(series=None, *, dahl: bool = False, params0: dict | None = None, fi
     finite = bool(np.all(np.isfinite(r)))
     converged = bool(res.converged) and finite and rank_ok
     termination = str(res.termination) if rank_ok else "singular"
+    say(f"identification done: converged={converged}, cost {0.5 * float(r @ r):.6g}")
     if raise_on_failure and not converged:
         raise FitError(f"actuator identification did not converge ({termination}: {res.message})")
     std = np.asarray(cov.std, float)
@@ -650,7 +658,7 @@ def compare_nested(fit0: ActuatorFit, fit1: ActuatorFit) -> tuple[float, float, 
 def hysteresis_test(fit_without: ActuatorFit, *, alpha: float = 1e-3, min_delta_aic: float = 10.0,
                     dahl_xs_mm: float = DAHL_XS_TEST_MM, refit: bool = False, max_steps: int = 200,
                     consts: ActuatorConstants = REFERENCE_CONSTANTS,
-                    options: SolverOptions = SolverOptions()) -> HysteresisTest:
+                    options: SolverOptions = SolverOptions(), progress=None) -> HysteresisTest:
     """Decide from the data of ``fit_without`` (a fit without Dahl) whether Dahl friction is needed.
 
     Dahl's model (4.8) nests the frictionless one at ``F_c = 0`` (the friction force is ``F_c z`` with
@@ -669,12 +677,15 @@ def hysteresis_test(fit_without: ActuatorFit, *, alpha: float = 1e-3, min_delta_
     Hysteresis is needed when ``F_c_hat > 0``, ``p < alpha`` **and** ``dAIC < -min_delta_aic``. With
     ``refit=True`` and a positive decision, the full nonlinear Dahl model is also fitted (``F_c``,
     ``x_s`` free, ``alpha`` = 1 fixed) and the exact nested F-test and AIC are reported.
+    ``progress(message)``: called at each step (score test, Dahl fit); None: silent.
     """
+    say = progress if progress is not None else (lambda message: None)
     if fit_without.dahl:
         raise ValueError("hysteresis_test takes the fit without Dahl friction")
     data = fit_without.data
     p_tank0 = np.asarray(fit_without.p_tank0_kPa)
     params = {**fit_without.params, "dahl_fc": 0.0, "dahl_xs": dahl_xs_mm, "dahl_alpha": 1.0}
+    say("hysteresis score test: Jacobian with the Dahl direction at the frictionless fit")
     r, J, _ = covariance_at(params, p_tank0, data, fit_without.free_names, consts=consts, options=options)
     n_th = len(ALL_PARAMS)
     cols = [ALL_PARAMS.index(k) for k in fit_without.free_names] + list(range(n_th, J.shape[1]))
@@ -709,8 +720,9 @@ def hysteresis_test(fit_without: ActuatorFit, *, alpha: float = 1e-3, min_delta_
         tank = ("leak_amb_act", "leak_act_tank", "leak_amb_tank", "pump_flow")
         start = {**fit_without.params, **{k: fit_without.start[k] for k in tank},
                  "dahl_fc": max(fc_hat, 0.5), "dahl_xs": dahl_xs_mm, "dahl_alpha": 1.0}
+        say(f"hysteresis needed (F = {F:.3g}, dAIC = {d_aic:.1f}): fitting the Dahl model")
         fit_with = identify(params0=start, dahl=True, fixed=("dahl_alpha",), consts=consts, options=options,
-                            max_steps=max_steps, dataset=(data, fit_without.info))
+                            max_steps=max_steps, dataset=(data, fit_without.info), progress=progress)
         out.fit_with = fit_with
         out.F_full, out.p_full, out.delta_aic_full = compare_nested(fit_without, fit_with)
     return out
