@@ -131,8 +131,8 @@ def identification_verdict(rows, *, what: str, converged: bool = True, rss_fit: 
         out.update(delta_rss_reference=d, chi2_threshold=q, chi2_level=level, n_free=int(n_free))
         if d < -1e-6 * max(abs(rss_fit), 1.0):
             out["identifiability"] = "local_minimum"
-            reason = (f"the reference parameters fit the data better than the estimate (RSS {rss_reference:.6g} < "
-                      f"{rss_fit:.6g}): the fit stopped in a local minimum")
+            reason = (f"the fit stopped in a local minimum: the reference parameters fit the data better "
+                      f"(noise-normalised RSS {rss_reference:.6g} at the reference, {rss_fit:.6g} at the estimate)")
         elif d <= q:
             out["identifiability"] = "not_identifiable"
             passed = bool(converged)
@@ -143,8 +143,8 @@ def identification_verdict(rows, *, what: str, converged: bool = True, rss_fit: 
                          "failure of the fit)")
         else:
             out["identifiability"] = "biased"
-            reason = (f"the data exclude the reference (RSS increase {d:.3g} > chi-square {100 * level:g} % quantile "
-                      f"{q:.3g} for {n_free} free parameters): the estimate is biased")
+            reason = (f"the estimate is biased: the data exclude the reference (RSS increase {d:.3g} > chi-square "
+                      f"{100 * level:g} % quantile {q:.3g} for {n_free} free parameters)")
     elif missed:
         reason = "parameters not recovered"
     if passed:
@@ -152,9 +152,10 @@ def identification_verdict(rows, *, what: str, converged: bool = True, rss_fit: 
         if out["identifiability"] == "not_identifiable":
             tail += f" ({len(missed)} parameter(s) not identifiable from it)"
     else:
-        tail = f"identification FAILED on this synthetic experiment ({reason})"
+        tail = f"identification FAILED on this synthetic experiment: {reason}"
     parts.append("verdict: " + tail)
-    out.update(passed=passed, line="; ".join(parts))
+    out.update(passed=passed, what=what, reason=reason, line="; ".join(parts),
+               short=f"{what} {'PASSED' if passed else 'FAILED'}" + ("" if passed else f" ({reason})"))
     return out
 
 
@@ -335,8 +336,11 @@ def main(argv=None) -> int:
         verdicts.append(vd)
         summary["dahl_fit"] = {**fd.to_dict(), "verdict": vd}
     elif not h1.needed:
-        verdicts.append({"passed": False, "line": "Dahl identification: the hysteresis test missed the friction "
-                                                  "in the Dahl data; verdict: identification FAILED"})
+        why = "the hysteresis test missed the friction in the Dahl data"
+        verdicts.append({"passed": False, "what": "Dahl identification", "reason": why,
+                         "short": f"Dahl identification FAILED ({why})",
+                         "line": f"Dahl identification: {why}; verdict: identification FAILED on this synthetic "
+                                 "experiment"})
         print(verdicts[-1]["line"])
     say("  figures of the identification")
 
@@ -424,8 +428,7 @@ def main(argv=None) -> int:
     summary["verdict"] = {"passed": passed, "lines": [v["line"] for v in verdicts]}
     atomic_write_text(summary_path, json.dumps(summary, indent=2, default=float) + "\n", overwrite=args.force)
     print(f"\nwrote {summary_path} and figures in {out}")
-    print(f"overall verdict: {'PASSED' if passed else 'FAILED'} ("
-          + "; ".join(v["line"].rsplit("verdict: ", 1)[-1] for v in verdicts) + ")")
+    print(f"overall verdict: {'PASSED' if passed else 'FAILED'} - " + "; ".join(v["short"] for v in verdicts))
     return 0 if passed and fit.converged else 1
 
 

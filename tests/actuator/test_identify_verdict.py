@@ -72,6 +72,8 @@ def test_reference_better_than_estimate_is_a_local_minimum(script):
     rows = script._table(_fit({"a": 1.01, "c": 0.354}, {"a": 0.01, "c": 0.01}), REF)
     v = script.identification_verdict(rows, what="x", rss_fit=1000.0, rss_reference=990.0, n_free=20)
     assert not v["passed"] and v["identifiability"] == "local_minimum" and "local minimum" in v["line"]
+    assert v["short"].startswith("x FAILED (the fit stopped in a local minimum")
+    assert "RSS 990 at the reference, 1000 at the estimate" in v["line"]
 
 
 def test_not_converged_fails_even_if_recovered(script):
