@@ -716,13 +716,24 @@ def hysteresis_test(fit_without: ActuatorFit, *, alpha: float = 1e-3, min_delta_
     if refit and needed:
         # start from the frictionless fit, except the tank parameters: the frictionless model bends them
         # to absorb the hysteresis, and a wrong pump-switching pattern is a local minimum that the Dahl
-        # fit would not leave, so they restart from the fit's data-driven starting values
+        # fit would not leave, so they restart from the fit's data-driven starting values. A second start
+        # restarts the valve polynomial (4.9) as well and the lower cost wins: on the 4 s reference
+        # experiments (wastegate_identify.py --quick) the frictionless fit bent cda_0 from 0.35 to 0.62,
+        # and the Dahl fit from there stopped ("step") at 21 x the noise-normalised RSS of the true
+        # parameters with cda_* 50-84 % and leak_act_tank 254 % off; from the second start it reaches the
+        # truth's RSS with all 18 parameters recovered (docs/notes/wastegate_dahl_refit.md)
         tank = ("leak_amb_act", "leak_act_tank", "leak_amb_tank", "pump_flow")
-        start = {**fit_without.params, **{k: fit_without.start[k] for k in tank},
-                 "dahl_fc": max(fc_hat, 0.5), "dahl_xs": dahl_xs_mm, "dahl_alpha": 1.0}
-        say(f"hysteresis needed (F = {F:.3g}, dAIC = {d_aic:.1f}): fitting the Dahl model")
-        fit_with = identify(params0=start, dahl=True, fixed=("dahl_alpha",), consts=consts, options=options,
-                            max_steps=max_steps, dataset=(data, fit_without.info), progress=progress)
+        valve = ("cda_0", "cda_1", "cda_2")
+        dahl0 = {"dahl_fc": max(fc_hat, 0.5), "dahl_xs": dahl_xs_mm, "dahl_alpha": 1.0}
+        starts = [{**fit_without.params, **{k: fit_without.start[k] for k in restart}, **dahl0}
+                  for restart in (tank, tank + valve)]
+        say(f"hysteresis needed (F = {F:.3g}, dAIC = {d_aic:.1f}): fitting the Dahl model from 2 starts")
+        fits = []
+        for j, start in enumerate(starts):
+            say(f"Dahl fit, start {j + 1}/2 ({'tank' if j == 0 else 'tank and valve'} parameters restarted)")
+            fits.append(identify(params0=start, dahl=True, fixed=("dahl_alpha",), consts=consts, options=options,
+                                 max_steps=max_steps, dataset=(data, fit_without.info), progress=progress))
+        fit_with = min(fits, key=lambda f: f.cost if np.isfinite(f.cost) else np.inf)
         out.fit_with = fit_with
         out.F_full, out.p_full, out.delta_aic_full = compare_nested(fit_without, fit_with)
     return out

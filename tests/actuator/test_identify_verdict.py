@@ -86,3 +86,30 @@ def test_correlations_from_the_covariance(script):
     cov = np.array([[1.0, 0.9 * 2.0, 0.0], [0.9 * 2.0, 4.0, 0.0], [0.0, 0.0, 9.0]])
     c = script._correlations(_fit({"a": 1, "b": 2, "c": 3}, {}, cov=cov))
     assert c["a"] == ("b", pytest.approx(0.9)) and c["b"] == ("a", pytest.approx(0.9))
+
+
+@pytest.mark.slow
+def test_quick_dahl_refit_leaves_the_bent_valve_minimum(script):
+    """The issue's case (wastegate_identify.py --quick): the Dahl refit started from the frictionless fit of
+    the friction data stopped at 21 x the reference's RSS (leak_act_tank 254 % off, cda_* 50-84 %) and the
+    script called it a success. With the second start (valve restarted) every parameter is recovered and
+    the estimate's RSS is at or below the reference's (~3-5 min on the loaded 2-core machine)."""
+    from jturbo.actuator import identify as I
+    from jturbo.actuator import reference as R
+
+    exps = R.reference_experiments(duration_s=4.0, seed=0)
+    exps_d = R.reference_experiments(duration_s=4.0, seed=100, dahl=True)
+    fit = I.identify(exps, output_step_s=0.01)
+    fit_d0 = I.identify(exps_d, params0=fit.params, output_step_s=0.01, max_steps=40)
+    h = I.hysteresis_test(fit_d0, refit=True)
+    assert h.needed and h.fit_with is not None
+    fd = h.fit_with
+    rss_ref = script._reference_rss(I, fd, R.REFERENCE_DAHL_PARAMS)
+    rows = script._table(fd, R.REFERENCE_DAHL_PARAMS)
+    v = script.identification_verdict(rows, what="Dahl identification", converged=fd.converged, rss_fit=fd.rss,
+                                      rss_reference=rss_ref, n_free=fd.n_params,
+                                      correlations=script._correlations(fd))
+    assert v["passed"], v["line"]
+    assert v["recovered"] == v["judged"] == 18
+    assert fd.rss <= rss_ref + chi2.ppf(0.99, fd.n_params)
+    assert fd.rss < 1.5 * fd.n_residuals  # at the noise level (the stuck fit: 25 x n)
