@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 DEMO_OUT ?= demo_out
 
-.PHONY: demo test install clean bench bench-compare
+.PHONY: demo test test-all install clean bench bench-compare
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,9 @@ demo: $(STAMP)
 	$(VENV)/bin/jturbo compare --out $(DEMO_OUT)/compare-$$(date +%Y%m%d-%H%M%S)
 
 test: $(STAMP)
+	$(PY) -m pytest -n 2 --dist loadfile -q -m "not manual"
+
+test-all: $(STAMP)
 	$(PY) -m pytest -n 2 --dist loadfile -q
 
 bench: $(STAMP)

@@ -88,7 +88,7 @@ def test_correlations_from_the_covariance(script):
     assert c["a"] == ("b", pytest.approx(0.9)) and c["b"] == ("a", pytest.approx(0.9))
 
 
-@pytest.mark.slow
+@pytest.mark.manual  # 4-12 min on the 2-core CI machine: `make test-all`, not `make test`
 def test_quick_dahl_refit_leaves_the_bent_valve_minimum(script):
     """The issue's case (wastegate_identify.py --quick): the Dahl refit started from the frictionless fit of
     the friction data stopped at 21 x the reference's RSS (leak_act_tank 254 % off, cda_* 50-84 %) and the
