@@ -173,7 +173,14 @@ def test_model_i_plain_and_penalised(gt35v):
         err = rms(f, gt35v)["mass_flow"]
         assert np.isfinite(err) and err < 10.0
     assert pen[3.0] < 1e-3 * pen[0.0]  # measured 5e3 -> 1e-3: the plain Model I network extrapolates wildly
-    assert sanity_scores(fits[3.0], gt35v)[0]["check"] == "model_ii"
+    # judged in its own direction (issue 19): flow swept over pressure ratio on the lab's Model I grid
+    from jturbo.lab.sanity import CHECKS_I
+
+    rows = {w: {r["check"]: r for r in sanity_scores(f, gt35v)} for w, f in fits.items()}
+    assert list(rows[3.0]) == [c for c in CHECKS_I if c != "efficiency_out_of_range"]
+    assert rows[0.0]["line_fold"]["passed"] is False  # the plain network's lines fold back (issue 19)
+    n_pass = {w: sum(r["passed"] is True for r in rw.values()) for w, rw in rows.items()}
+    assert n_pass[3.0] >= n_pass[0.0], n_pass
     st = fits[0.0].multistart
     assert st["n_starts"] == 384 and 0.0 < st["success_fraction"] < 1.0
     # measured: flow RMS 2.65 % plain, 4.03 % with the penalties

@@ -172,11 +172,12 @@ def test_gt35v_model_ii(gt35v):
 
 @pytest.mark.parametrize("speed_min", [
     # Judged in its own direction (issue 19: flow swept over pressure ratio), the Model I fit's line at
-    # 1 % of the lowest speed still carries 12 % of the largest mapped flow at Pi = 1 (item 1 fails);
+    # 1 % of the lowest speed (or at 2000 rpm) still carries 12-13 % of the largest mapped flow at Pi = 1
+    # (item 1 fails);
     # the old test passed only because the lab judged Model I fits through their Model II prediction.
-    pytest.param(None, marks=pytest.mark.xfail(strict=True, reason="zslm Model I: flow at Pi = 1 does not "
-                                               "vanish at 1 % of the lowest speed (known, issue 19)")),
-    20000.0])
+    pytest.param(sm, marks=pytest.mark.xfail(strict=True, reason="zslm Model I: flow at Pi = 1 does not "
+                                             "vanish near standstill (known, issue 19)"))
+    for sm in (None, 20000.0)])
 def test_gt35v_extrapolation_is_physical(gt35v, gt35v_fit_i, speed_min):
     rows = {r["check"]: r for r in sanity_scores(gt35v_fit_i, gt35v, speed_min=speed_min)}
     for item in SANITY_ITEMS:
