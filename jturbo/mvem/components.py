@@ -83,7 +83,7 @@ def incompressible_flow(p1, T1, p2, T2, H, p_lin):
 
     ``W = sqrt(p_u / (H T_u)) sqrt(dp)`` for ``|dp| >= p_lin`` and ``sqrt(p_u / (H T_u)) dp / sqrt(p_lin)``
     below (the linear region of Eriksson's model, which keeps dW/d(dp) finite at dp = 0); dp = p_u - p_d,
-    H [1/m^4-like flow constant, Pa s^2 K/(kg ... )] as identified: ``dp = H T_u W^2 / p_u``; p_lin [Pa].
+    H [Pa^2 s^2 / (K kg^2)] the identified constant of ``dp = H T_u W^2 / p_u``; p_lin [Pa].
     Continuous at |dp| = p_lin; odd in dp (reverse flow uses side 2 as upstream).
     """
     fwd = p1 >= p2

@@ -303,8 +303,10 @@ def link_engine(link, params, lp, up, dn, ctx):
     """Engine from the intake manifold ``up`` to the exhaust manifold ``dn``, (M.6)-(M.7) and exhaust
     temperature; inputs ``speed_rpm`` and ``lambda`` (W_f = W_ac / (lambda AFs)). Option ``eta_vol``:
     ``"published"`` (the polynomial in p_im [kPa], floored at 25 kPa as published) or ``"bounded"``
-    (the polynomial clamped to its identified pressure range ``p_fit_kPa`` and the result to
-    [0.05, 1.0])."""
+    (the polynomial clamped to its identified pressure range ``p_fit_lo_kPa..p_fit_hi_kPa`` and the
+    result to [0.05, 1.0]). Published volumetric efficiency:
+    ``eta_vol = C(p_im) (r_c - (p_em/p_im)^(1/k_exh)) / (r_c - 1) T_im / T_in`` with
+    ``T_in = T_im - c_evap (1/lambda - 1)``."""
     Ra, cpa = _gas(params, "air")
     Re, cpe = _gas(params, "exhaust")
     ke = cpe / (cpe - Re)
@@ -314,7 +316,8 @@ def link_engine(link, params, lp, up, dn, ctx):
     if link.option("eta_vol", "published") == "bounded":
         p_kpa = jnp.clip(p_kpa, lp["p_fit_lo_kPa"], lp["p_fit_hi_kPa"])
     c_vol = C.polynomial(lp["eta_vol_poly"], p_kpa)
-    eta_vol = c_vol * C.residual_gas_factor(dn.p, up.p, lp["r_c"], ke)
+    T_in = up.T - lp["c_evap"] * (1.0 / u["lambda"] - 1.0)  # fuel evaporation cooling (published)
+    eta_vol = c_vol * C.residual_gas_factor(dn.p, up.p, lp["r_c"], ke) * up.T / T_in
     if link.option("eta_vol", "published") == "bounded":
         eta_vol = jnp.clip(eta_vol, 0.05, 1.0)
     W_ac = C.engine_air_flow(eta_vol, lp["V_d"], omega_e, up.p, up.T, Ra, lp["n_r"])
