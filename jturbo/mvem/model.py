@@ -32,6 +32,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import optimistix as optx
 
 from jturbo.errors import JturboError
 from jturbo.mvem import components as C
@@ -93,8 +94,12 @@ class Model:
     inputs: tuple = ("throttle_deg", "wastegate", "speed_rpm", "lambda")
     outputs: tuple = ()  # (output name, ("volume"|"link"|"shaft", name, key)) pairs
     turbo_models: tuple = field(default=(), compare=False, hash=False)
+    #: identities of the ``turbo_models`` objects: two models that differ only in their fitted maps are
+    #: different keys of the compiled-function caches (the fits hold arrays, so they are not hashable)
+    turbo_ids: tuple = field(init=False, default=(), repr=False)
 
     def __post_init__(self):
+        object.__setattr__(self, "turbo_ids", tuple((n, id(m)) for n, m in self.turbo_models))
         names = [v.name for v in self.volumes]
         nodes = set(names) | set(self.boundaries)
         if len(set(names)) != len(names):
@@ -461,17 +466,39 @@ class InterpolatedInputs(eqx.Module):
 
 
 class SolverOptions(NamedTuple):
-    """Integration settings: implicit Kvaerno5 (the throttle/manifold mode reaches ~1e4 1/s at wide open
-    throttle, too stiff for an explicit method over seconds), PID step control on the scaled state."""
+    """Integration settings (measurements: docs/notes/mvem_vep4.md, "Solver choice").
+
+    ``solver``: ``"kvaerno5"`` (default; implicit ESDIRK, its stage equations solved by optimistix'
+    full Newton method), ``"kvaerno3"`` (same, 3rd order), ``"tsit5"`` (explicit; compiles ~3x faster,
+    but the throttle/manifold mode reaches ~1.6e4 1/s at wide-open throttle, so its step is stability-
+    bound at ~0.2 ms there), ``"kvaerno5_chord"`` (diffrax' default chord iteration with a frozen Jacobian:
+    its stage solves fail at large steps on this model, >50 % of the steps are rejected; kept for
+    comparison). Step control: PI controller (``pcoeff``, ``icoeff``; 0, 1 is the plain I controller)
+    on the scaled state with one ``rtol``/``atol``."""
 
     rtol: float = 1e-7
     atol: float = 1e-9
     dt0: float = 1e-4
     max_steps: int = 20_000
     solver: str = "kvaerno5"
+    pcoeff: float = 0.3
+    icoeff: float = 0.4
 
 
-_SOLVERS = {"kvaerno5": diffrax.Kvaerno5, "kvaerno3": diffrax.Kvaerno3, "tsit5": diffrax.Tsit5}
+def _newton_root_finder():
+    return diffrax.with_stepsize_controller_tols(optx.Newton)()
+
+
+_SOLVERS = {"kvaerno5": lambda: diffrax.Kvaerno5(root_finder=_newton_root_finder()),
+            "kvaerno3": lambda: diffrax.Kvaerno3(root_finder=_newton_root_finder()),
+            "kvaerno5_chord": diffrax.Kvaerno5, "tsit5": diffrax.Tsit5}
+
+
+def solver_for(options: SolverOptions):
+    """The diffrax solver named by ``options.solver`` (:class:`ModelError` for an unknown name)."""
+    if options.solver not in _SOLVERS:
+        raise ModelError(f"unknown ODE solver '{options.solver}' (expected one of {', '.join(sorted(_SOLVERS))})")
+    return _SOLVERS[options.solver]()
 
 
 def simulate(model: Model, params, y0, inputs, t_out, options: SolverOptions = SolverOptions()):
@@ -483,9 +510,10 @@ def simulate(model: Model, params, y0, inputs, t_out, options: SolverOptions = S
     t_out = jnp.asarray(t_out, float)
     term = diffrax.ODETerm(lambda t, y, args: rhs(model, args[0], y, args[1].evaluate(t)))
     sol = diffrax.diffeqsolve(
-        term, _SOLVERS[options.solver](), t0=t_out[0], t1=t_out[-1], dt0=options.dt0, y0=jnp.asarray(y0, float),
+        term, solver_for(options), t0=t_out[0], t1=t_out[-1], dt0=options.dt0, y0=jnp.asarray(y0, float),
         args=(params, inputs), saveat=diffrax.SaveAt(ts=t_out),
-        stepsize_controller=diffrax.PIDController(rtol=options.rtol, atol=options.atol),
+        stepsize_controller=diffrax.PIDController(rtol=options.rtol, atol=options.atol, pcoeff=options.pcoeff,
+                                                  icoeff=options.icoeff),
         max_steps=options.max_steps, throw=False)
     bad = sol.result != diffrax.RESULTS.successful
     return jnp.where(bad, jnp.nan, sol.ys), sol

@@ -28,7 +28,7 @@ class SteadyOptions(NamedTuple):
     atol: float = 1e-12
     max_steps: int = 60
     warmup_s: float = 8.0
-    ode: SolverOptions = SolverOptions(rtol=1e-6, atol=1e-8)
+    ode: SolverOptions = SolverOptions(rtol=1e-6, atol=1e-8)  # Kvaerno5 + Newton stage solves
 
 
 def steady_state(model: Model, params, u, y_guess, options: SteadyOptions = SteadyOptions()):
@@ -64,3 +64,13 @@ def compiled_steady(model: Model, options: SteadyOptions = SteadyOptions()):
     """jit(vmap over input vectors) of :func:`steady_outputs`: ``(params, us (B, n_u), y_guess) -> dict``."""
     one = lambda params, u, y0: steady_outputs(model, params, u, y0, options)  # noqa: E731
     return jax.jit(jax.vmap(one, in_axes=(None, 0, None)))
+
+
+@functools.lru_cache(maxsize=None)
+def compiled_steady_point(model: Model, options: SteadyOptions = SteadyOptions()):
+    """jit of :func:`steady_outputs` for one input vector: ``(params, u (n_u,), y_guess) -> dict``.
+
+    One compiled program serves any number of points (a Python loop over a grid), so callers with grids of
+    different sizes (the CLI, tests) share it; per point it costs one warm-up integration and a Newton solve.
+    """
+    return jax.jit(lambda params, u, y0: steady_outputs(model, params, u, y0, options))

@@ -1,7 +1,9 @@
 """Acceptance 2 and 3 (issue 23) on the VEP4 configuration from the bundled parameter files.
 
-One compiled steady-state solver (with ODE warm-up), one compiled simulator and one compiled
-gradient are shared by all tests of this module (module fixtures); grids are small (3 x 3).
+Compiled programs (each compiled once per session, shared through module fixtures and the lru caches of
+jturbo.mvem): the single-point steady solver with ODE warm-up (grid and finite differences, in a Python
+loop), ONE batched simulation (throttle and wastegate steps, each preceded by 60 s at rest: the state at
+the step is the "ODE run to rest"), the implicit Jacobian of the steady state, and the output evaluation.
 """
 
 import shutil
@@ -12,14 +14,15 @@ import numpy as np
 import pytest
 
 from jturbo.errors import InputValidationError
-from jturbo.mvem import InterpolatedInputs, ModelError, SolverOptions, compiled_simulate, named_outputs, vep4
+from jturbo.mvem import (InterpolatedInputs, ModelError, SolverOptions, compiled_batch_simulate, named_outputs,
+                         vep4)
 from jturbo.mvem import turbo as TB
 from jturbo.mvem import components as C
 from jturbo.mvem import model as MD
-from jturbo.mvem.steady import SteadyOptions, compiled_steady, steady_state
+from jturbo.mvem.steady import SteadyOptions, compiled_steady_point, steady_state
 
 NAME = "vep4_bounded"
-STEP_OPTS = SolverOptions(rtol=1e-9, atol=1e-11, max_steps=40_000)  # one simulator for rest and steps
+STEP_OPTS = SolverOptions(rtol=1e-9, atol=1e-11)  # the batched rest + step simulations
 
 
 @pytest.fixture(scope="module")
@@ -29,25 +32,47 @@ def cfg():
 
 GRID_TH, GRID_N = np.array([15.0, 30.0, 90.0]), np.array([1500.0, 3000.0, 4500.0])
 U_REF = (30.0, 0.3, 3000.0)  # throttle, wastegate, speed of the single-point tests (a grid point)
+T_REST = 60.0  # s at constant inputs before the steps (the slowest mode, turbo at low boost, takes seconds)
 
 
 @pytest.fixture(scope="module")
-def grid(cfg):
-    """Steady states on the 3 x 3 grid (one compiled, vmapped root solve with ODE warm-up)."""
+def steady_point(cfg):
+    model, _, _ = cfg
+    return compiled_steady_point(model)
+
+
+@pytest.fixture(scope="module")
+def grid(cfg, steady_point):
+    """Steady states on the 3 x 3 grid (one compiled single-point root solve with ODE warm-up, looped)."""
     model, params, lim = cfg
     TH, N = np.meshgrid(GRID_TH, GRID_N, indexing="ij")
     us = vep4.inputs(TH.ravel(), U_REF[1], N.ravel())
-    o = {k: np.asarray(v) for k, v in compiled_steady(model)(params, us, lim["y_init"]).items()}
+    pts = [steady_point(params, u, lim["y_init"]) for u in us]
+    o = {k: np.stack([np.asarray(p[k]) for p in pts]) for k in pts[0]}
     i_ref = int(np.flatnonzero((TH.ravel() == U_REF[0]) & (N.ravel() == U_REF[2]))[0])
     return o, N, i_ref
 
 
 @pytest.fixture(scope="module")
-def sim(cfg):
+def steps(cfg):
+    """ONE batched simulation from the file's initial state: T_REST s at U_REF, then a throttle step 30 -> 40 deg
+    (scenario 0) or a wastegate step 0.3 -> 0.6 (scenario 1). Returns local time (step at 0.5 s), the scaled
+    state at the step (the ODE run to rest) and the named outputs of both scenarios."""
     model, params, lim = cfg
-    f = compiled_simulate(model, STEP_OPTS)
-    out = jax.jit(jax.vmap(lambda y, u: named_outputs(model, params, y, u)))
-    return f, out
+    u0 = vep4.inputs(*U_REF)
+    t_loc = jnp.linspace(0.0, 4.0, 801)
+    t_out = jnp.concatenate([jnp.zeros(1), T_REST - 0.5 + t_loc])
+    t_in = jnp.array([0.0, T_REST, T_REST + 5e-4, T_REST + 3.5])
+    u_thr, u_wg = u0.at[0].set(40.0), u0.at[1].set(0.6)
+    us = jnp.stack([jnp.stack([u0, u0, u1, u1]) for u1 in (u_thr, u_wg)])
+    y0 = jnp.broadcast_to(lim["y_init"], (2, lim["y_init"].size))
+    ys = compiled_batch_simulate(model, STEP_OPTS)(params, y0, InterpolatedInputs(jnp.stack([t_in, t_in]), us), t_out)
+    ys = ys[:, 1:]
+    out = jax.jit(jax.vmap(jax.vmap(lambda y, u: named_outputs(model, params, y, u))))
+    u_end = jnp.broadcast_to(jnp.stack([u_thr, u_wg])[:, None, :], (2, t_loc.size, u0.size))
+    o = {k: np.asarray(v) for k, v in out(ys, u_end).items()}
+    i_step = int(np.flatnonzero(np.asarray(t_loc) <= 0.5)[-1])
+    return np.asarray(t_loc), np.asarray(ys[:, i_step]), [{k: v[j] for k, v in o.items()} for j in range(2)]
 
 
 def test_grid_steady_states_are_physically_plausible(cfg, grid):
@@ -75,21 +100,19 @@ def test_grid_steady_states_are_physically_plausible(cfg, grid):
     assert np.all(o["torque_Nm"].reshape(3, 3)[-1] > 50.0)
 
 
-def test_steady_state_equals_the_ode_run_to_rest(cfg, grid, sim):
+def test_steady_state_equals_the_ode_run_to_rest(cfg, grid, steps):
     model, params, lim = cfg
     o, _, i = grid
-    fsim, _ = sim
-    u = vep4.inputs(*U_REF)
-    ts = jnp.array([0.0, 60.0])  # the slowest mode (turbo shaft at low boost) takes seconds: 30 s left 5e-6
-    ys = fsim(params, lim["y_init"], InterpolatedInputs(ts, jnp.stack([u, u])), ts)
-    np.testing.assert_allclose(np.asarray(ys[-1]), o["y"][i], rtol=1e-6)
+    _, y_rest, _ = steps
+    for y in y_rest:  # both scenarios: T_REST s at U_REF from the file's initial state
+        np.testing.assert_allclose(y, o["y"][i], rtol=1e-6)
     np.testing.assert_allclose(o["p_ic_Pa"][i], o["y"][i][model.volume_index("intercooler")] * 1e5, rtol=1e-12)
 
 
-def test_steady_gradients_match_central_differences(cfg, grid):
+def test_steady_gradients_match_central_differences(cfg, grid, steady_point):
     model, params, lim = cfg
     o, _, i_ref = grid
-    opts = SteadyOptions(warmup_s=0.0)  # start at the converged root: no ODE in these programs
+    opts = SteadyOptions(warmup_s=0.0)  # start at the converged root: no ODE in this program
 
     def f(u, y0):
         y, ok = steady_state(model, params, u, y0, opts)
@@ -100,13 +123,12 @@ def test_steady_gradients_match_central_differences(cfg, grid):
     y_guess = jnp.asarray(o["y"][i_ref])
     jac = np.asarray(jax.jit(jax.jacfwd(f))(u0, y_guess))  # (2 outputs, 4 inputs), implicit differentiation
     steps = {"throttle_deg": 0.01, "wastegate": 1e-4, "speed_rpm": 0.5}
-    us = []
     for wrt, h in steps.items():
         e = jnp.zeros_like(u0).at[model.input_index(wrt)].set(h)
-        us += [u0 + e, u0 - e]
-    vals = np.asarray(jax.jit(jax.vmap(f, in_axes=(0, None)))(jnp.stack(us), y_guess))
-    for j, (wrt, h) in enumerate(steps.items()):
-        fd = (vals[2 * j] - vals[2 * j + 1]) / (2 * h)
+        # the shared steady solver (warm-up from the root, Newton to 1e-11): no extra compiled program
+        hi, lo = (steady_point(params, u0 + s * e, y_guess) for s in (1.0, -1.0))
+        assert bool(hi["converged"]) and bool(lo["converged"])
+        fd = np.array([(float(hi[k]) - float(lo[k])) / (2 * h) for k in ("p_ic_Pa", "torque_Nm")])
         ad = jac[:, model.input_index(wrt)]
         np.testing.assert_allclose(ad, fd, rtol=1e-4, err_msg=wrt)
         assert np.all(np.abs(fd) > 0)  # boost and torque really depend on this input here
@@ -120,22 +142,9 @@ def _time_constant(t, x, t_step):
     return t[after][0] - t_step
 
 
-def test_throttle_and_wastegate_steps_have_expected_signs_and_time_constants(cfg, grid, sim, record_property):
+def test_throttle_and_wastegate_steps_have_expected_signs_and_time_constants(cfg, steps, record_property):
     model, params, lim = cfg
-    o, _, i_ref = grid
-    fsim, out = sim
-    u0 = vep4.inputs(*U_REF)
-    y0 = jnp.asarray(o["y"][i_ref])
-    ts = jnp.linspace(0.0, 4.0, 801)
-    t_in = jnp.array([0.0, 0.5, 0.5005, 4.0])
-    res = {}
-    for what, i, new in (("throttle", 0, 40.0), ("wastegate", 1, 0.6)):
-        u1 = u0.at[i].set(new)
-        ys = fsim(params, y0, InterpolatedInputs(t_in, jnp.stack([u0, u0, u1, u1])), ts)
-        o = {k: np.asarray(v) for k, v in out(ys, jnp.broadcast_to(u1, (ts.size, u1.size))).items()}
-        res[what] = o
-    t = np.asarray(ts)
-    thr, wg = res["throttle"], res["wastegate"]
+    t, _, (thr, wg) = steps
     # throttle opening: manifold pressure, air flow and torque rise; the manifold fills fast (< 0.1 s),
     # the turbo follows with its lag (slower than the manifold)
     assert thr["p_im_Pa"][-1] > thr["p_im_Pa"][0] and thr["W_air_kg_s"][-1] > thr["W_air_kg_s"][0]
