@@ -32,7 +32,7 @@ def test_steady_grid_json_matches_the_library(capsys):
         o = solve(params, vep4.inputs(p["throttle_deg"], p["wastegate"], p["speed_rpm"]), lim["y_init"])
         for k in KEYS[4:]:
             np.testing.assert_allclose(p[k], float(o[k]), rtol=1e-12, err_msg=k)
-    # physical sense of the grid: opening the wastegate lowers boost and turbo speed; opening the throttle raises air flow
+    # physical sense: opening the wastegate lowers boost and turbo speed; opening the throttle raises air flow
     assert pts[1]["p_ic_Pa"] < pts[0]["p_ic_Pa"] and pts[3]["omega_tc_rad_s"] < pts[2]["omega_tc_rad_s"]
     assert pts[2]["W_air_kg_s"] > pts[0]["W_air_kg_s"]
     # the text table: a header and one row per point
