@@ -81,3 +81,20 @@ def test_cli_refuses_in_one_line_exit_2(sixteen_gb, capsys, tmp_path):
     assert code == 2 and not out
     assert err.count("\n") == 1 and "Traceback" not in err
     assert "mls fit of this 20000-point map" in err and "enough for about" in err
+
+
+def test_the_lab_reports_a_family_too_large_for_this_machine_as_failed_before_the_work(monkeypatch):
+    """``jturbo compare`` on a map too large for a family: that family FAILS with the memory message (no
+    fit is started, no RESOURCE_EXHAUSTED), the others are compared as usual."""
+    from jturbo.data import sample_path
+    from jturbo.lab.compare import compare
+
+    m = jturbo.read_map(sample_path())
+    fam = registry.get_family("mls")
+    need = fam.fit_memory_bytes(m.n_points, m.n_lines)
+    monkeypatch.setattr(resources, "available_memory_bytes", lambda: int(need))  # 80 % of it is usable
+    c = compare(m, families="mls", protocols="in_map", sanity=None, curves=False)
+    rows = c.metrics[c.metrics.family == "mls"]
+    assert len(rows) and (rows.status == "failed").all()
+    assert all("would need about" in msg and f"{m.n_points}-point map" in msg for msg in rows.message)
+    assert any(f["family"] == "mls" for f in c.failures)

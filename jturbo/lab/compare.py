@@ -25,7 +25,8 @@ Direction. ``direction="auto"`` fits each family in Model II when it has it (els
 with both directions is also judged on the other output through its inverse (e.g. Canova's closed-form
 Model I). ``"I"``/``"II"`` force one; families without it are "not applicable".
 
-Failures are data, never a crash: a family that cannot be built or fitted, a fit that raises, or a
+Failures are data, never a crash: a family that cannot be built or fitted (also one whose fit would not
+fit in this machine's memory: :func:`jturbo.resources.check_fit_memory`), a fit that raises, or a
 prediction that is NaN/inf on a judged point gives rows with ``status == "failed"`` and the reason in
 ``message`` (also collected in :attr:`Comparison.failures`); a NaN/inf anywhere on the physics grid fails
 the sanity check ``grid_finite``. A protocol the map is too small for gives ``status ==
@@ -72,6 +73,7 @@ from jturbo.errors import JturboError
 from jturbo.lab import judge
 from jturbo.lab.protocols import POINT_PROTOCOLS, Plan, Split, plans as make_plans, resolve_protocols
 from jturbo.maps import AbstractMap
+from jturbo.resources import InsufficientMemoryError, check_fit_memory
 
 METRIC_KEYS = ("family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n")
 METRIC_COLUMNS = METRIC_KEYS + ("status", "message", "converged", "n_fits")
@@ -317,6 +319,11 @@ def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Spli
     run.direction = fit_dir
     if fit_dir is None:
         run.error = why
+        return run
+    try:  # a family whose fit cannot fit in this machine's memory fails with the reason, before the work
+        check_fit_memory(entry.family, m)
+    except InsufficientMemoryError as e:
+        run.error = str(e)
         return run
     t0 = time.perf_counter()
     fits: list[FoldFit] | None = None
