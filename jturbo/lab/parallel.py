@@ -41,6 +41,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from jturbo.resources import available_memory_bytes
+
 
 def _init_worker(cache_dir: str | None, parent_pid: int | None = None):
     import atexit
@@ -158,23 +160,6 @@ def stop_executor(executor: ProcessPoolExecutor | None, *, kill: bool = False, t
 
 #: resident memory of one worker process once it has imported JAX and fitted (GT35V, measured ~0.3-0.5 GB)
 WORKER_MEMORY_BYTES = 500 * 1024**2
-
-
-def available_memory_bytes() -> int | None:
-    """``MemAvailable`` of /proc/meminfo (Linux), else free physical pages; None when unknown."""
-    import os
-
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def usable_cores() -> int:
