@@ -158,9 +158,9 @@ def test_throttle_and_wastegate_steps_have_expected_signs_and_time_constants(cfg
     assert wg["p_ic_Pa"][-1] < wg["p_ic_Pa"][0] and wg["p_em_Pa"][-1] < wg["p_em_Pa"][0]
     tau_wg = _time_constant(t, wg["p_ic_Pa"], 0.5)
     assert params["lags"]["wastegate"]["tau"] < tau_wg < 3.0  # actuator lag plus turbo lag
-    record_property("tau_im_throttle_s", tau_im)
-    record_property("tau_tc_throttle_s", tau_tc_thr)
-    record_property("tau_boost_wastegate_s", tau_wg)
+    record_property("tau_im_throttle_s", float(tau_im))
+    record_property("tau_tc_throttle_s", float(tau_tc_thr))
+    record_property("tau_boost_wastegate_s", float(tau_wg))
     print(f"tau_im={tau_im:.4f} s, tau_tc(throttle)={tau_tc_thr:.3f} s, tau_boost(wastegate)={tau_wg:.3f} s")
 
 
