@@ -48,5 +48,5 @@ def no_formation_rate(T, C_eq, C_NO, k1_scale=1.0, k1f=None):
     R1 = k1_scale * k1 * O * N2
     R2 = k2 * NOe * O
     R3 = k3 * NOe * H
-    alpha = C_NO * c / NOe
-    return 2.0 * R1 * (1.0 - alpha**2) / (1.0 + alpha * R1 / (R2 + R3)) / c
+    alpha = C_NO * c / (NOe + 1e-300)
+    return 2.0 * R1 * (1.0 - alpha**2) / (1.0 + alpha * R1 / (R2 + R3 + 1e-300)) / c
