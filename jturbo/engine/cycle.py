@@ -13,8 +13,8 @@ Energy and volume (open systems at common p):
     p V = R_u sum_i N_i T_i                            (2.2), differentiated:
     dp/dt (V - R_u sum_i N_i V_i / Cp_i) = R_u sum_i (dN_i/dt T_i + N_i (E_i - Q_i - sum_k h_k dn_ik/dt)/Cp_i) - p dV/dt
 Flows per parcel: injection (smooth ramp between start and end, (2.3)-(2.4)); entrainment of bulk gas from
-momentum conservation (2.5)-(2.8) with the Hiroyasu-Arai velocity; evaporation after break-up (2.9)-(2.10),
-the vapour entering the unburned sub-zone with the liquid's enthalpy (h_vap(T_fuel) - h_fg); combustion after
+momentum conservation (2.5)-(2.8) with the Hiroyasu-Arai velocity; evaporation after break-up (2.9)-(2.10)
+(film temperature from the mean gas temperature), the vapour entering the unburned sub-zone with the liquid's enthalpy (h_vap(T_fuel) - h_fg); combustion after
 ignition ((2.15)-(2.16), integral per pulse on the bulk state) at the characteristic-time rate (2.17)-(2.22):
 fuel burns stoichiometrically with the unburned sub-zone's gas (C12H26 + 18.5 O2 -> 12 CO2 + 13 H2O, the
 carrier gas moving with its O2), products into the burned sub-zone. The laminar time (2.19) is evaluated at
@@ -58,6 +58,8 @@ RAMP_SHARPNESS = 2.0  # 1/deg, injection ramp edges
 IGNITION_WIDTH = 0.02  # width of the smooth step in the ignition integral
 M_NO2 = 46.0055e-3
 NO_T_FLOOR = 1200.0
+BULK_FLOOR = 0.05
+TAU_MIN_DEG = 1.5
 
 
 class CycleResult(NamedTuple):
@@ -110,6 +112,13 @@ def _ramp(theta, t0, t1):
     """Smoothed fraction of a uniform-rate event between t0 and t1 [deg] (softplus edges)."""
     s = RAMP_SHARPNESS
     return (jax.nn.softplus(s * (theta - t0)) - jax.nn.softplus(s * (theta - t1))) / (s * (t1 - t0))
+
+
+def _harmonic_min(a, b):
+    """Smooth min of two non-negative rates, a b / (a + b) (0 when either is 0)."""
+    s = a + b
+    pos = s > 0
+    return jnp.where(pos, a * b / jnp.where(pos, s, 1.0), 0.0)
 
 
 class _Setup(NamedTuple):
@@ -214,7 +223,10 @@ def _rhs(theta, s: _State, engine, calib, op, cfg, st: _Setup, T_guess):
 
     _, dm_ent_dth = jax.jvp(entrained, (theta,), (jnp.ones_like(theta),))
     m_bulk = jnp.sum(s.n[0] * sp.MOLAR_MASS)
-    bulk_limiter = m_bulk / (m_bulk + 0.02 * m_tot)
+    # entrainment fades once the sprays have taken most of the charge (keeps the bulk zone >~ 2 % of the mass,
+    # so its temperature stays well defined): sigmoid((m_b/m - 0.05) / 0.01)
+    xb = m_bulk / m_tot
+    bulk_limiter = jax.nn.sigmoid((xb - BULK_FLOOR) / (0.2 * BULK_FLOOR))
     dm_ent = jnp.maximum(dm_ent_dth, 0.0) / dt_dth * bulk_limiter  # kg/s
     M_bulk = m_bulk / N[0]
     dn_ent = (dm_ent / M_bulk)[:, None] * (s.n[0] / N[0])[None, :]  # (P, S) mol/s
@@ -235,7 +247,14 @@ def _rhs(theta, s: _State, engine, calib, op, cfg, st: _Setup, T_guess):
     n_drops = 6.0 * m_inj / (jnp.pi * rho_f * d32**3)
     u_rel = sm.spray_velocity(t_since, rho_f, d0, rho_a, dp_inj) * st.f_radial
     Tu = T[iu]
-    dm_evap = gate_b * sm.evaporation_rate(d32 * size, n_drops, p, Tu, calib.T_drop_K, u_rel, rho_a)
+    # driven by the mean cylinder gas temperature (the spray's surroundings), not the parcel's own unburned
+    # sub-zone: that self-feedback (a small zone cooled by its own evaporation) is a stiff mode RK4 cannot take
+    dm_evap = gate_b * sm.evaporation_rate(d32 * size, n_drops, p, T_mean, calib.T_drop_K, u_rel, rho_a)
+    # (2.10) ends like m_l^(1/3): stiff at m_l -> 0. Harmonic cap at m_l / tau_min (tau_min = 1.5 deg): a
+    # parcel's liquid (and, below, its burnable fuel) cannot vanish faster than in ~1.5 deg, which keeps RK4
+    # at steps <= 0.5 deg and its tangents stable (measured: docs/notes/engine_cycle.md).
+    tau_min = TAU_MIN_DEG * dt_dth
+    dm_evap = _harmonic_min(dm_evap, ml / tau_min)
     dn = dn.at[iu, sp.I_FUEL].add(dm_evap / sp.MOLAR_MASS[sp.I_FUEL])
     E = E.at[iu].add(dm_evap * st.h_liquid)
     dm_liq = dm_inj - dm_evap
@@ -256,16 +275,18 @@ def _rhs(theta, s: _State, engine, calib, op, cfg, st: _Setup, T_guess):
     mass_u = jnp.sum(nu * sp.MOLAR_MASS, axis=1)
     mass_b = jnp.sum(s.n[ib] * sp.MOLAR_MASS, axis=1)
     m_gas_u = mass_u - n_f * sp.MOLAR_MASS[sp.I_FUEL]
-    y_o2 = n_o2 * sp.MOLAR_MASS[sp.I_O2] / m_gas_u
+    y_o2 = jnp.maximum(n_o2 * sp.MOLAR_MASS[sp.I_O2] / m_gas_u, 0.0)
     s_o2 = sp.FUEL_O2_STOICH * sp.MOLAR_MASS[sp.I_O2] / sp.MOLAR_MASS[sp.I_FUEL]
-    T_flame = Tu + FUEL_LHV / ((1.0 + s_o2 / y_o2) * CP_BURNED)
+    T_flame = Tu + FUEL_LHV * y_o2 / ((y_o2 + s_o2) * CP_BURNED)  # = LHV / ((1 + s/Y_O2) cp_b), finite at Y_O2 = 0
     tau_l = sm.laminar_time(n_f / Vu, n_o2 / Vu, T_flame)
     tau_t = sm.turbulent_time(s.k, s.eps, calib.C4)
     x_b = mass_b / (mass_b + mass_u)
     tau_b = sm.characteristic_time(tau_l, tau_t, x_b)
     n_f_avail = 0.5 * (n_f + n_o2 / sp.FUEL_O2_STOICH - jnp.sqrt((n_f - n_o2 / sp.FUEL_O2_STOICH) ** 2
                                                                   + (1e-3 * n_f + 1e-30) ** 2))
-    r_f = g_p * sm.burn_rate(jnp.maximum(n_f_avail, 0.0), 0.0, tau_b) if cfg.combustion else jnp.zeros(P)
+    n_f_pos = jnp.maximum(n_f_avail, 0.0)
+    # tau_lam ~ [fuel]^0.75 makes (2.17) stiff as the fuel runs out: same one-step cap as the evaporation
+    r_f = g_p * _harmonic_min(sm.burn_rate(n_f_pos, 0.0, tau_b), n_f_pos / tau_min) if cfg.combustion else jnp.zeros(P)
     carrier = (sp.FUEL_O2_STOICH * r_f / (n_o2 + 1e-30))[:, None] * nu.at[:, sp.I_FUEL].set(0.0)
     transfer = carrier.at[:, sp.I_FUEL].set(r_f)  # (P, S) mol/s from u to b
     h_tr = jnp.sum(transfer * h[iu], axis=1)

@@ -126,7 +126,7 @@ def evaporation_rate(d, n_drops, p, T_gas, T_drop, u_rel, rho_a):
     T_film = 0.5 * (T_gas + T_drop)
     D = fuel_vapour_diffusivity(T_film, p)
     mu = air_viscosity(T_film)
-    sh = 2.0 + 0.6 * jnp.sqrt(rho_a * u_rel * d / mu) * (mu / (rho_a * D)) ** (1.0 / 3.0)
+    sh = 2.0 + 0.6 * jnp.sqrt(rho_a * u_rel * d / mu + 1e-12) * (mu / (rho_a * D)) ** (1.0 / 3.0)
     pvs = jnp.minimum(fuel_vapour_pressure(T_drop), 0.9 * p)
     return jnp.pi * d * n_drops * D * sh * p / (R_U / FUEL_M * T_film) * jnp.log(p / (p - pvs))
 
