@@ -97,3 +97,10 @@ def test_sweep_trends(batch):
     assert np.all(np.diff(no[:4]) < 0) and np.all(np.diff(soot[:4]) > 0)
     no_soi = no[[4, 5, 1, 6, 7]]  # SOI -14, -11, -8, -5, -2
     assert np.all(np.diff(no_soi) < 0)
+
+
+def test_imep_rises_with_injected_volume():
+    """Acceptance 5 (5-point sweep of the injected volume, 60-100 mg): IMEP rises monotonically."""
+    imep = [float(simulate_cycle(ENGINE, CALIB, OP, injection(vol=m * 1e-6 / RHO_F), CFG).imep_gross_bar)
+            for m in (60.0, 70.0, 80.0, 90.0, 100.0)]
+    assert np.all(np.diff(imep) > 0.0), imep
