@@ -243,7 +243,10 @@ def _rhs(theta, s: _State, engine, calib, op, cfg, st: _Setup, T_guess):
     delta = 1e-2 * st.m_parcel + 1e-12
     ml = jnp.maximum(s.m_liq, 0.0)
     # (2.10) with N_d = 6 m_inj/(pi rho_f d32^3) drops of d = d32 (m_l/m_inj)^(1/3)
-    size = (jnp.cbrt(ml + delta) - jnp.cbrt(delta)) / jnp.cbrt(m_inj + delta)
+    # cbrt(m_l + delta) - cbrt(delta), written without cancellation (a^3 - b^3 = (a - b)(a^2 + ab + b^2)) so that
+    # it stays proportional to m_l for m_l << delta (a rounded 0 would bypass the cap below in the derivative)
+    c1, c0 = jnp.cbrt(ml + delta), jnp.cbrt(delta)
+    size = ml / (c1**2 + c1 * c0 + c0**2) / jnp.cbrt(m_inj + delta)
     n_drops = 6.0 * m_inj / (jnp.pi * rho_f * d32**3)
     u_rel = sm.spray_velocity(t_since, rho_f, d0, rho_a, dp_inj) * st.f_radial
     Tu = T[iu]

@@ -104,3 +104,43 @@ def test_imep_rises_with_injected_volume():
     imep = [float(simulate_cycle(ENGINE, CALIB, OP, injection(vol=m * 1e-6 / RHO_F), CFG).imep_gross_bar)
             for m in (60.0, 70.0, 80.0, 90.0, 100.0)]
     assert np.all(np.diff(imep) > 0.0), imep
+
+
+def _outputs(controls):
+    soi, vol_mg, egr, p_ivc_bar = controls
+    op = OP._replace(egr_rate=egr, p_ivc_Pa=p_ivc_bar * 1e5)
+    r = simulate_cycle(ENGINE, CALIB, op, injection(soi, vol_mg * 1e-6 / RHO_F), CFG)
+    return jnp.stack([r.imep_gross_bar, r.no_ppm, r.soot_mg, r.T_evo_K])
+
+
+X_REF = jnp.array([SOI_REF, 80.0, 0.1, 1.7])
+
+
+@pytest.fixture(scope="module")
+def jacobian():
+    # forward mode (4 controls): compiles in about half the time of jax.jacrev on this model
+    return np.array(jax.jit(jax.jacfwd(_outputs))(X_REF))
+
+
+def test_gradients_match_central_differences(jacobian):
+    """Acceptance 4: d(IMEP, NO, soot, T_EVO)/d(SOI, volume, EGR, p_IVC) vs central differences."""
+    f = jax.jit(_outputs)
+    # FD steps: SOI needs <= 0.005 deg (the smooth injection/ignition edges are ~0.5 deg wide; 0.02 deg is
+    # already 1.5e-3 off), the others converge over a decade of steps.
+    for j, h in enumerate([0.005, 0.05, 1e-3, 2e-3]):
+        e = jnp.zeros(4).at[j].set(h)
+        fd = (np.array(f(X_REF + e)) - np.array(f(X_REF - e))) / (2 * h)
+        # T_EVO w.r.t. volume and p_IVC: the finite differences themselves scatter by ~1 % with the step (clipped
+        # liquid masses near 0 leave small kinks), so only 3 % is asserted there (docs/notes/engine_cycle.md)
+        rtol = np.array([1e-3, 1e-3, 1e-3, 3e-2 if j in (1, 3) else 1e-3])
+        rel = np.abs(jacobian[:, j] - fd) / np.abs(fd)
+        assert np.all(rel < rtol), (j, jacobian[:, j], fd, rel)
+
+
+def test_gradient_trend_signs(jacobian):
+    """Acceptance 5 (gradient signs): NO falls with EGR, rises with advanced SOI; soot rises with EGR; IMEP rises
+    with the injected volume."""
+    assert jacobian[1, 2] < 0.0
+    assert jacobian[1, 0] < 0.0  # advancing = a smaller (more negative) SOI angle
+    assert jacobian[2, 2] > 0.0
+    assert jacobian[0, 1] > 0.0
