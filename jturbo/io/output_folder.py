@@ -272,7 +272,10 @@ def _remove_listed(old: Path, listed: frozenset) -> list[str]:
     """Delete the files ``listed`` (and the marker) below ``old``, then its empty folders; return what
     was left (nothing, unless something unlisted was put there)."""
     for f in sorted(listed) + [MARKER]:
-        q = old / f
+        rel = Path(f)
+        if rel.is_absolute() or ".." in rel.parts:  # a hand-edited marker never reaches outside ``old``
+            continue
+        q = old / rel
         if q.is_symlink() or q.is_file():
             q.unlink()
     for root, dirs, _ in sorted(os.walk(old, topdown=False), key=lambda t: -len(t[0])):

@@ -59,6 +59,21 @@ def test_writer_builds_a_hidden_sibling_then_moves_it_in_with_a_marker(tmp_path)
     assert sorted(p.name for p in out.parent.iterdir()) == ["res"]
 
 
+def test_force_never_deletes_outside_the_folder_through_an_edited_marker(tmp_path):
+    """A marker edited by hand to list ``../../victim.csv`` (or an absolute path): --force removes only
+    files inside the replaced folder."""
+    out = jturbo_folder(tmp_path / "res", {"a.csv": "1\n"})
+    victim = tmp_path / "victim.csv"
+    victim.write_text("keep\n")
+    marker = json.loads((out / of.MARKER).read_text())
+    marker["files"] += ["../../victim.csv", str(victim)]
+    (out / of.MARKER).write_text(json.dumps(marker))
+    with of.output_folder(out, force=True, command="test") as tmp:
+        (tmp / "b.csv").write_text("2\n")
+    assert victim.read_text() == "keep\n"
+    assert sorted(snapshot(out)) == [of.MARKER, "b.csv"]
+
+
 def test_an_exception_mid_write_leaves_no_folder_and_no_temporary(tmp_path):
     out = tmp_path / "made" / "for" / "res"
     with pytest.raises(RuntimeError):
