@@ -8,7 +8,7 @@ Rule (the same for every command):
   files jturbo wrote). ``force`` is refused when ``DIR`` holds anything not in that list, and whenever an
   input file of the run lies inside ``DIR``. The parent folder must exist or be creatable and writable:
   the temporary folder is created there at once, which proves it.
-* The command writes into a temporary sibling ``.NAME.tmp.XXXX`` (:func:`output_folder` yields it).
+* The command writes into a temporary sibling ``.NAME.tmp.<random>`` (:func:`output_folder` yields it).
 * At the end the marker is written and the folder is renamed into place without ever replacing a folder
   that appeared meanwhile: ``renameat2(RENAME_NOREPLACE)`` on Linux; elsewhere, or on file systems without
   it, ``mkdir(DIR)`` (exclusive) followed by ``rename`` onto that empty folder, which fails if anything
@@ -17,7 +17,7 @@ Rule (the same for every command):
   replaced: the finished folder is kept as the visible sibling ``NAME.jturbo-N`` and
   :class:`OutputFolderRaceError` says so.
 * ``force``: the conditions are checked again at the moment of the move; the old folder is renamed aside
-  (into a hidden ``.NAME.old.XXXX``), checked once more there (only the files of its marker), the new one
+  (into a hidden ``.NAME.old.<random>``), checked once more there (only the files of its marker), the new one
   renamed into place (no-replace), then only the files the old marker lists are deleted; on a failure the
   old folder is put back.
 * On an exception (also :class:`jturbo.interrupts.Interrupted`, i.e. SIGINT/SIGTERM under the command
@@ -201,7 +201,7 @@ def rename_noreplace(src, dst) -> None:
 
     Linux: ``renameat2(RENAME_NOREPLACE)``. Elsewhere (or where the file system lacks it), for a folder
     ``src``: ``mkdir(dst)`` (exclusive) then ``rename(src, dst)`` onto that empty folder, which fails
-    (and the placeholder is removed) if anything was put into it meanwhile."""
+    (and that empty folder is removed again) if anything was put into it meanwhile."""
     s, d = os.fsencode(os.fspath(src)), os.fsencode(os.fspath(dst))
     fn = _libc_renameat2()
     if fn is not None:
