@@ -22,6 +22,7 @@ demo: $(STAMP)
 	$(VENV)/bin/jturbo compare --out $(DEMO_OUT)/compare-$$(date +%Y%m%d-%H%M%S)
 
 test: $(STAMP)
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -n 2 --dist loadfile -q -m "not manual"
 
 test-all: $(STAMP)

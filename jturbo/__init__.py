@@ -6,7 +6,7 @@ from jturbo.maps import CompressorMap, TurbineMap
 from jturbo.io import read_map, write_map
 from jturbo.api import fit
 
-__version__ = "0.1.0"
+from jturbo._config import __version__
 
 __all__ = [
     "CompressorMap",

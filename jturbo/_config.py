@@ -6,4 +6,7 @@ many decades loses its last digits (and its convergence tests) in float32.
 
 import jax
 
+#: the package version (here, so that low layers can name it without importing the whole package)
+__version__ = "0.1.0"
+
 jax.config.update("jax_enable_x64", True)

@@ -225,14 +225,14 @@ def default_cache_dir() -> str:
 
 
 def configure_worker(cache_dir: str | None, min_compile_time_s: float = 0.0) -> dict:
-    """Prepare this (worker) process: float64 (``import jturbo``) and JAX's persistent compilation cache.
+    """Prepare this (worker) process: float64 (``jturbo._config``) and JAX's persistent compilation cache.
 
     Idempotent. ``cache_dir=None`` uses :func:`default_cache_dir`; ``cache_dir=""`` leaves the cache
     off. Must run before the process compiles anything (JAX decides once, at its first compilation,
     whether the cache is used). Every compiled executable whose compilation took at least
     ``min_compile_time_s`` is written (JAX's default, 1 s, would skip small solves).
     """
-    import jturbo  # noqa: F401  (float64 is switched on in jturbo._config)
+    import jturbo._config  # noqa: F401  (float64 is switched on there)
 
     if _WORKER["configured"]:
         return worker_info()

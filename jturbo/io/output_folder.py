@@ -251,7 +251,7 @@ def _raced(tmp: Path, out: Path, why: str) -> OutputFolderRaceError:
 
 
 def _write_marker(folder: Path, command: str | None) -> None:
-    from jturbo import __version__
+    from jturbo._config import __version__
 
     files = [e for e in _contents(folder) if not e.endswith("/")]
     d = {"jturbo_output": MARKER_FORMAT, "command": command, "version": __version__,
