@@ -291,6 +291,16 @@ def _remove_listed(old: Path, listed: frozenset) -> list[str]:
     return []
 
 
+def _put_back(old: Path, aside: Path, out: Path) -> str:
+    """Move the folder set aside by ``--force`` back to ``out``; say where it is."""
+    try:
+        rename_noreplace(old, out)
+        aside.rmdir()
+        return f"{out} was put back unchanged"
+    except OSError:
+        return f"the old folder is in {old}"
+
+
 def _commit(tmp: Path, dest: Destination, *, force: bool, inputs, option: str, command: str | None) -> None:
     out = dest.path
     _write_marker(tmp, command)
@@ -322,23 +332,13 @@ def _commit(tmp: Path, dest: Destination, *, force: bool, inputs, option: str, c
     marker = read_marker(old)
     foreign = None if marker is None else _foreign(old, frozenset(marker["files"]))
     if marker is None or foreign:
-        try:
-            rename_noreplace(old, out)
-            aside.rmdir()
-            put_back = f"{out} was put back unchanged"
-        except OSError:
-            put_back = f"the old folder is in {old}"
+        put_back = _put_back(old, aside, out)
         raise _raced(tmp, out, f"changed while jturbo was running (it holds files jturbo did not write; "
                                f"{put_back})")
     try:
         rename_noreplace(tmp, out)
     except OSError:
-        try:
-            rename_noreplace(old, out)
-            aside.rmdir()
-            put_back = f"{out} was put back unchanged"
-        except OSError:
-            put_back = f"the old folder is in {old}"
+        put_back = _put_back(old, aside, out)
         raise _raced(tmp, out, f"appeared while jturbo was replacing it ({put_back})") from None
     left = _remove_listed(old, frozenset(marker["files"]))
     if left:
