@@ -36,3 +36,9 @@ bench-compare: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache
+
+# data/ is a checksummed copy of ../shared/data (tools/sync_data.py; `--check` verifies without copying)
+.PHONY: sync-data
+sync-data:
+	$(PYTHON) tools/sync_data.py
+	$(PYTHON) tools/sync_data.py --check
