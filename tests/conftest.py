@@ -1,4 +1,4 @@
-"""Shared test fixtures: where the shared data lives, and the canonical maps."""
+"""Shared test fixtures: where the repository's data copy lives, and the canonical maps."""
 
 from __future__ import annotations
 
@@ -13,20 +13,39 @@ from testpaths import (  # noqa: F401  (re-exported for fixtures)
     CANONICAL_MAPS,
     COMPRESSOR_MAPS,
     REPO,
-    SHARED,
-    SHARED_DATA,
     TURBINE_MAPS,
+    excluded_files,
     kind_of,
+    skip_reason,
+    skip_reason_for_error,
 )
 
-
-@pytest.fixture(scope="session")
-def shared_data() -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.fail(f"shared data not found at {SHARED_DATA}: the suite expects ../shared beside the checkout")
-    return SHARED_DATA
+EXCLUDED = excluded_files()
 
 
 @pytest.fixture(scope="session")
 def gt35v_path() -> Path:
     return CANONICAL / "gt35v_compressor.csv"
+
+
+def pytest_collection_modifyitems(items):
+    """A test parametrised with a data file left out of the repository for its licence skips, naming why."""
+    if not EXCLUDED:
+        return
+    for item in items:
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        for value in params.values():
+            if reason := skip_reason(value, EXCLUDED):
+                item.add_marker(pytest.mark.skip(reason=reason))
+                break
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A test that fails only because it opened a left-out data file is reported as skipped with the reason."""
+    outcome = yield
+    report = outcome.get_result()
+    if EXCLUDED and report.failed and call.excinfo is not None:
+        if reason := skip_reason_for_error(call.excinfo.value, EXCLUDED):
+            report.outcome = "skipped"
+            report.longrepr = (str(item.path), item.location[1] or 0, f"Skipped: {reason}")

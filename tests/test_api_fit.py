@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 import jturbo
 from jturbo.api import family_for, in_map_metrics, load_map
 from jturbo.compressor import FamilyError
 from jturbo.errors import JturboError
+from testpaths import CANONICAL
 
-GT35V = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "maps" / "canonical" / "gt35v_compressor.csv"
+GT35V = CANONICAL / "gt35v_compressor.csv"
 
 
 def test_fit_accepts_a_path_and_is_exported():

@@ -1,7 +1,14 @@
-"""Where the repository and the shared data are, and the canonical map lists (importable by test modules).
+"""Where the repository and its data are, and the canonical map lists (importable by test modules).
 
 Test modules import these names from here (``from testpaths import CANONICAL``), not from ``conftest``:
 sub-folders have conftest files of their own, and ``conftest`` is not a unique module name.
+
+The one place tests find data: the repository's own copy ``data/`` (a byte-for-byte mirror of
+``../shared/data`` made by ``tools/sync_data.py``, checksums in ``data/SHA256SUMS``), so a clone with no
+sibling folder runs the suite. The canonical map lists are written out by name, not globbed: a missing
+file fails the tests that use it (and ``tests/test_data_copy.py``), it never shrinks a parametrisation.
+A file left out of the repository for its licence (``data/EXCLUDED.txt``, path TAB reason) makes the
+tests that need it skip with that reason (hooks in ``tests/conftest.py``).
 """
 
 from __future__ import annotations
@@ -9,10 +16,43 @@ from __future__ import annotations
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-SHARED_DATA = SHARED / "data"
-CANONICAL = SHARED_DATA / "maps" / "canonical"
-CANONICAL_MAPS = sorted(CANONICAL.glob("*.csv"))
+DATA = REPO / "data"
+CANONICAL = DATA / "maps" / "canonical"
+ENGINE = DATA / "engine"
+#: where the copy comes from; only tests/test_data_copy.py compares against it (when it exists)
+SHARED_SOURCE = REPO.parent / "shared" / "data"
+
+COMPRESSOR_NAMES = (
+    "eckardt_impeller_A_pressure_ratio.csv",
+    "eckardt_impeller_O_pressure_ratio.csv",
+    "gspy_radcomp10_compressor.csv",
+    "gt35v_compressor.csv",
+    "nasa_hecc_vaned_diffuser_12mil.csv",
+    "nasa_hecc_vaneless_baseline_metal_inlet_12mil.csv",
+    "nasa_hecc_vaneless_transition_duct_TD00_12mil.csv",
+    "nasa_hecc_vaneless_transition_duct_TD00_12mil_CLSDP0.csv",
+    "nasa_hecc_vaneless_transition_duct_TD01_12mil.csv",
+    "npss_axi3_2_compressor.csv",
+    "npss_axi5_compressor.csv",
+    "npss_hbtf_fan_compressor.csv",
+    "npss_hbtf_hpc_compressor.csv",
+    "npss_hbtf_lpc_compressor.csv",
+    "npss_n3ref_fan_compressor.csv",
+    "npss_n3ref_hpc_compressor.csv",
+    "npss_n3ref_lpc_compressor.csv",
+    "npss_ncp01_compressor.csv",
+)
+TURBINE_NAMES = (
+    "npss_hbtf_hpt_turbine.csv",
+    "npss_hbtf_lpt_turbine.csv",
+    "npss_hpt1269_turbine.csv",
+    "npss_lpt2269_turbine.csv",
+    "turbotools_fixed_turbine.csv",
+)
+
+CANONICAL_MAPS = [CANONICAL / n for n in sorted(COMPRESSOR_NAMES + TURBINE_NAMES)]
+COMPRESSOR_MAPS = [CANONICAL / n for n in sorted(COMPRESSOR_NAMES)]
+TURBINE_MAPS = [CANONICAL / n for n in sorted(TURBINE_NAMES)]
 
 
 def kind_of(path: Path) -> str:
@@ -22,5 +62,36 @@ def kind_of(path: Path) -> str:
     raise ValueError(f"{path} has no kind line")
 
 
-COMPRESSOR_MAPS = [p for p in CANONICAL_MAPS if kind_of(p) == "compressor"]
-TURBINE_MAPS = [p for p in CANONICAL_MAPS if kind_of(p) == "turbine"]
+def excluded_files(data: Path = DATA) -> dict[Path, str]:
+    """Files left out of ``data`` for their licence: {absolute path: reason} from ``data/EXCLUDED.txt``
+    (written by tools/sync_data.py; absent = nothing left out)."""
+    listing = data / "EXCLUDED.txt"
+    if not listing.is_file():
+        return {}
+    out = {}
+    for i, line in enumerate(listing.read_text().splitlines(), start=1):
+        rel, sep, reason = line.partition("\t")
+        if not sep or not reason.strip():
+            raise ValueError(f"{listing}, line {i}: expected '<path><TAB><reason>', got {line!r}")
+        out[(data / rel).resolve()] = reason.strip()
+    return out
+
+
+def skip_reason(path, excluded: dict[Path, str]) -> str | None:
+    """The skip reason if ``path`` is a data file left out of the repository, else None."""
+    if not isinstance(path, (str, Path)) or not excluded:
+        return None
+    p = Path(path).resolve()
+    return f"{p.relative_to(REPO) if p.is_relative_to(REPO) else p} is not in the repository: {excluded[p]}" \
+        if p in excluded else None
+
+
+def skip_reason_for_error(exc: BaseException | None, excluded: dict[Path, str]) -> str | None:
+    """The skip reason if ``exc`` (or an exception it was raised from) is an OSError on a left-out file."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, OSError) and (reason := skip_reason(exc.filename, excluded)):
+            return reason
+        exc = exc.__cause__ or exc.__context__
+    return None

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,9 +11,8 @@ import pytest
 import jturbo
 from jturbo.api import in_map_metrics
 from jturbo.cli import main
+from testpaths import CANONICAL
 
-REPO = Path(__file__).resolve().parents[2]
-CANONICAL = REPO.parent / "shared" / "data" / "maps" / "canonical"
 GT35V = CANONICAL / "gt35v_compressor.csv"
 TURBINE = CANONICAL / "turbotools_fixed_turbine.csv"
 

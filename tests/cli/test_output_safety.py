@@ -16,13 +16,13 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from testpaths import CANONICAL, SHARED_DATA
+from testpaths import CANONICAL, ENGINE
 
 from jturbo.cli import main
 from jturbo.io import output_folder as of
 
 GT35V = CANONICAL / "gt35v_compressor.csv"
-SMALL = SHARED_DATA / "engine" / "small_diesel_3396rpm_wiebepy"
+SMALL = ENGINE / "small_diesel_3396rpm_wiebepy"
 
 
 def cli(capsys, *argv):

@@ -5,13 +5,13 @@ from __future__ import annotations
 import json
 
 import pytest
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 
 from jturbo.cli import _COMMANDS, main
 from jturbo.cli.wiebe import JSON_KEYS
 
-SMALL = SHARED_DATA / "engine" / "small_diesel_3396rpm_wiebepy"
-HD = SHARED_DATA / "engine" / "hd_diesel_6cyl_1500rpm"
+SMALL = ENGINE / "small_diesel_3396rpm_wiebepy"
+HD = ENGINE / "hd_diesel_6cyl_1500rpm"
 
 
 def test_wiebe_is_registered():

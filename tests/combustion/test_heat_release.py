@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 from scipy.integrate import solve_ivp
 
 from jturbo import thermo
@@ -18,8 +18,8 @@ from jturbo.traces import EngineGeometry, OperatingPoint, PressureTrace
 
 G = EngineGeometry(0.108, 0.13, 0.2097, 16.0)
 TH = np.arange(-150.0, 150.0 + 1e-9, 0.5)
-HD = SHARED_DATA / "engine" / "hd_diesel_6cyl_1500rpm"
-SMALL = SHARED_DATA / "engine" / "small_diesel_3396rpm_wiebepy"
+HD = ENGINE / "hd_diesel_6cyl_1500rpm"
+SMALL = ENGINE / "small_diesel_3396rpm_wiebepy"
 
 
 def motored(gamma=1.35, p0=2e5, theta=TH, shift=0.0):

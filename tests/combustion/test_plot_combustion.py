@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 
 from jturbo.combustion import heat_release as hr
 from jturbo.combustion import plot as cplot
@@ -11,7 +11,7 @@ from jturbo.combustion.fit import WiebeCurveFit
 from jturbo.combustion.wiebe import SingleWiebe, burned_fraction
 from jturbo.io.traces import read_trace
 
-HD = SHARED_DATA / "engine" / "hd_diesel_6cyl_1500rpm"
+HD = ENGINE / "hd_diesel_6cyl_1500rpm"
 
 
 def test_pressure_logpv_and_heat_release_plots():

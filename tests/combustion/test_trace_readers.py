@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 
 from jturbo.errors import TraceValidationError
 from jturbo.io.traces import parse_engine, parse_trace, read_engine, read_trace
 from jturbo.traces import PressureTrace
 
-ENGINE = SHARED_DATA / "engine"
 HD, SMALL = ENGINE / "hd_diesel_6cyl_1500rpm", ENGINE / "small_diesel_3396rpm_wiebepy"
 GOOD_ENGINE = ("quantity,unit,value\nbore,mm,86\nstroke,mm,70\nconrod_length,mm,117.5\ncompression_ratio,-,17\n"
                "engine_speed,rpm,3000\n")

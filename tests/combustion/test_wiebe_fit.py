@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 
 from jturbo.combustion.fit import (fit_burned_fraction, fit_heat_release_rate,
                                    fit_pressure, fit_pressure_batch, synthetic_trace)
@@ -13,7 +13,7 @@ from jturbo.combustion.single_zone import SingleZoneParams
 from jturbo.combustion.wiebe import DoubleWiebe, SingleWiebe, burn_rate, burned_fraction
 from jturbo.io.traces import read_trace
 
-SMALL = SHARED_DATA / "engine" / "small_diesel_3396rpm_wiebepy"
+SMALL = ENGINE / "small_diesel_3396rpm_wiebepy"
 WINDOW = (-114.59, 114.59)   # -2...2 rad, as the provenance's published fits
 
 

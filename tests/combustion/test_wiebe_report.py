@@ -20,7 +20,7 @@ import re
 
 import numpy as np
 import pytest
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 
 from jturbo.cli import main
 from jturbo.cli.wiebe import JSON_KEYS, _report
@@ -32,7 +32,7 @@ from jturbo.combustion.wiebe import PARAM_UNITS, DoubleWiebe, SingleWiebe, burne
 from jturbo.io.traces import read_engine, read_trace
 from jturbo.traces import EngineGeometry
 
-SMALL = SHARED_DATA / "engine" / "small_diesel_3396rpm_wiebepy"
+SMALL = ENGINE / "small_diesel_3396rpm_wiebepy"
 
 
 @pytest.fixture(scope="module")

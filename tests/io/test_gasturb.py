@@ -15,10 +15,10 @@ from jturbo.data import sample_path
 from jturbo.errors import MapValidationError
 from jturbo.io import read_map, surge_line
 from jturbo.io.gasturb import beta_grid, format_gasturb, parse_gasturb, read_gasturb
-from testpaths import SHARED_DATA
+from testpaths import DATA as REPO_DATA
 
 DATA = Path(__file__).parent / "data" / "gasturb"
-GSPY = SHARED_DATA / "maps" / "gspy_gasturb_format_maps"
+GSPY = REPO_DATA / "maps" / "gspy_gasturb_format_maps"
 
 
 @pytest.fixture(scope="module")

@@ -14,9 +14,9 @@ from jturbo.cli import main
 from jturbo.errors import MapValidationError
 from jturbo.io import read_map
 from jturbo.io.npss import parse_npss, read_npss
-from testpaths import CANONICAL, SHARED_DATA
+from testpaths import CANONICAL, DATA
 
-PYCYCLE = SHARED_DATA / "maps" / "pycycle_npss_maps"
+PYCYCLE = DATA / "maps" / "pycycle_npss_maps"
 
 SMALL = """// a small NPSS compressor map
 Subelement CompressorRlineMap S_map {

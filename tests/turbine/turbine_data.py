@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from testpaths import CANONICAL
+from testpaths import CANONICAL, TURBINE_MAPS
 
 TURBOTOOLS = CANONICAL / "turbotools_fixed_turbine.csv"
-NPSS_TURBINES = sorted(CANONICAL.glob("npss_*_turbine.csv"))
+NPSS_TURBINES = [p for p in TURBINE_MAPS if p.name.startswith("npss_")]
