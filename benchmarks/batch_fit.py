@@ -53,7 +53,7 @@ from jturbo.data import sample_path
 from jturbo.fitting import fit_batch, least_squares
 
 HERE = Path(__file__).resolve().parent
-SHARED_MAP = HERE.parent.parent / "shared" / "data" / "maps" / "canonical" / "gt35v_compressor.csv"
+DATA_MAP = HERE.parent / "data" / "maps" / "canonical" / "gt35v_compressor.csv"
 
 # air, spec 01 §1.5
 R_AIR, CP_AIR, K_AIR = 287.05, 1005.0, 1.4
@@ -65,7 +65,7 @@ WINDOW_S = 0.4
 
 
 def load_map():
-    path = SHARED_MAP if SHARED_MAP.is_file() else sample_path("gt35v_compressor.csv")
+    path = DATA_MAP if DATA_MAP.is_file() else sample_path("gt35v_compressor.csv")
     meta = {}
     for line in path.read_text().splitlines():
         if line.startswith("#") and ":" in line:

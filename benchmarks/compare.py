@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_MAP = REPO.parent / "shared" / "data" / "maps" / "canonical" / "gt35v_compressor.csv"
+DEFAULT_MAP = REPO / "data" / "maps" / "canonical" / "gt35v_compressor.csv"
 TARGETS = {"cold": 60.0, "warm": 15.0}
 
 

@@ -3,7 +3,7 @@
     .venv/bin/python fits/compressor_greybox_table.py [--out docs/compressor_greybox_accuracy.md]
 
 Model II, relative pressure-ratio error in %, efficiency error in percentage points, on the maps' own
-points (:mod:`jturbo.lab.accuracy_table`). The canonical maps are read from ``../shared/data/maps/canonical``.
+points (:mod:`jturbo.lab.accuracy_table`). The canonical maps are read from ``data/maps/canonical``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import jturbo  # noqa: F401  (float64)
 from jturbo.lab.accuracy_table import accuracy_rows, markdown_table
 
 REPO = Path(__file__).resolve().parents[1]
-CANONICAL = REPO.parent / "shared" / "data" / "maps" / "canonical"
+CANONICAL = REPO / "data" / "maps" / "canonical"
 FAMILIES = ("canova", "canova_staged", "jensen_kristensen", "mueller")
 
 
