@@ -42,10 +42,15 @@ def pytest_collection_modifyitems(items):
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
-    """A test that fails only because it opened a left-out data file is reported as skipped with the reason."""
+    """A test that fails because it needs a left-out data file (an OSError on it, or its path in the test's
+    captured output, as the CLI's one-line error) is reported as skipped with the reason."""
     outcome = yield
     report = outcome.get_result()
     if EXCLUDED and report.failed and call.excinfo is not None:
-        if reason := skip_reason_for_error(call.excinfo.value, EXCLUDED):
+        reason = skip_reason_for_error(call.excinfo.value, EXCLUDED)
+        if reason is None:  # e.g. the CLI turned the missing file into its one-line error and exit 2
+            text = "".join(content for title, content in report.sections if title.startswith("Captured"))
+            reason = next((skip_reason(p, EXCLUDED) for p in EXCLUDED if str(p) in text), None)
+        if reason:
             report.outcome = "skipped"
             report.longrepr = (str(item.path), item.location[1] or 0, f"Skipped: {reason}")

@@ -19,6 +19,7 @@ from testpaths import (
     REPO,
     SHARED_SOURCE,
     TURBINE_MAPS,
+    excluded_files,
     kind_of,
     skip_reason,
     skip_reason_for_error,
@@ -37,7 +38,8 @@ def tool():
 def test_repo_copy_matches_its_checksums_and_holds_no_unverified_file(tool):
     rep = tool.check(DATA, source=None)
     assert rep.problems == []
-    assert len(rep.unchanged) == len(tool.read_sums(DATA)) >= 84  # 84 files in ../shared/data at the copy
+    # 84 files in ../shared/data at the copy, less those left out for their licence
+    assert len(rep.unchanged) == len(tool.read_sums(DATA)) >= 84 - len(excluded_files())
 
 
 @pytest.mark.skipif(not SHARED_SOURCE.is_dir(), reason=f"no {SHARED_SOURCE} beside the checkout: "
@@ -51,11 +53,13 @@ def test_repo_copy_equals_the_shared_source_byte_for_byte(tool):
 
 
 def test_canonical_map_list_is_the_expected_one_and_every_kind_is_right():
-    on_disk = sorted(p.name for p in CANONICAL.glob("*.csv"))
-    assert len(CANONICAL_MAPS) == 23 and [p.name for p in CANONICAL_MAPS] == on_disk
+    on_disk = {p.name for p in CANONICAL.glob("*.csv")}
+    left_out = {p.name for p in excluded_files() if p.parent == CANONICAL.resolve()}  # skip, naming why
+    assert len(CANONICAL_MAPS) == 23 and [p.name for p in CANONICAL_MAPS] == sorted(on_disk | left_out)
+    assert not on_disk & left_out
     assert len(COMPRESSOR_MAPS) == 18 and len(TURBINE_MAPS) == 5
-    assert all(kind_of(p) == "compressor" for p in COMPRESSOR_MAPS)
-    assert all(kind_of(p) == "turbine" for p in TURBINE_MAPS)
+    assert all(kind_of(p) == "compressor" for p in COMPRESSOR_MAPS if p.name not in left_out)
+    assert all(kind_of(p) == "turbine" for p in TURBINE_MAPS if p.name not in left_out)
 
 
 def test_every_data_folder_has_its_provenance_and_licence_text():
