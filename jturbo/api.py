@@ -24,9 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from jturbo.errors import JturboError
-from jturbo.lab.metrics import error_stats
 from jturbo.maps import AbstractMap
+from jturbo.metrics import error_stats
 from jturbo.resources import check_fit_memory
+from jturbo.runtime import enable_cache
 
 #: default family and direction of each map kind
 DEFAULT_FAMILY = {"compressor": "canova", "turbine": "canova_turbine"}
@@ -129,7 +130,12 @@ def fit(m, family: str | None = None, direction: str | None = None, **options):
             ``physics_weight`` for compressor maps: the physics penalties of
             :mod:`jturbo.compressor.physics`, 0 = the plain fit). An option neither knows raises a
             :class:`~jturbo.errors.JturboError` that lists the valid ones (:func:`check_options`).
+
+    The first call switches JAX's persistent compilation cache on (:func:`jturbo.runtime.enable_cache`:
+    ``~/.cache/jturbo/jax`` unless ``$JTURBO_CACHE_DIR`` or a folder already given to JAX says otherwise;
+    ``JTURBO_NO_CACHE=1``: off), so the next process loads the compiled solver instead of compiling it.
     """
+    enable_cache()
     m = load_map(m)
     family = DEFAULT_FAMILY.get(m.kind) if family is None else family
     if options.get("physics_weight") and m.kind != "compressor":
@@ -146,7 +152,7 @@ def fit(m, family: str | None = None, direction: str | None = None, **options):
 
 
 def in_map_metrics(result, m) -> list[dict]:
-    """Error statistics of a fit on the map's own points (:func:`jturbo.lab.metrics.error_stats`).
+    """Error statistics of a fit on the map's own points (:func:`jturbo.metrics.error_stats`).
 
     One entry per output, ``{"output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n"}``:
     ``pressure_ratio`` (Model II compressor fits) or ``mass_flow`` (Model I fits, and turbine fits: flow

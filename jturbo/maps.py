@@ -18,13 +18,15 @@ from __future__ import annotations
 import abc
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import jax
 import numpy as np
-import pandas as pd
 
 from jturbo.errors import MapValidationError
+
+if TYPE_CHECKING:  # pandas is imported where a DataFrame is made (``import jturbo`` does not load it)
+    import pandas as pd
 
 KINDS = ("compressor", "turbine")
 
@@ -252,6 +254,8 @@ class AbstractMap(abc.ABC):
 
     def to_dataframe(self) -> pd.DataFrame:
         """Canonical columns plus ``line``; the metadata in ``df.attrs['meta']``."""
+        import pandas as pd
+
         cols = {}
         for f, c in self.column_names().items():
             a = getattr(self, f)

@@ -11,6 +11,9 @@ the command stops its helper processes and removes its temporary folders on the 
 ``jturbo: interrupted (SIGINT)`` is printed (one line, no traceback) and the exit code is 130 (SIGINT)
 or 143 (SIGTERM).
 
+Every command but ``jturbo cache`` first switches JAX's persistent compilation cache on
+(:func:`jturbo.runtime.enable_cache`; ``~/.cache/jturbo/jax``, ``JTURBO_NO_CACHE=1`` disables it).
+
 ``--json``: the JSON object is the only thing on stdout. For the time of the command file descriptor 1
 points at stderr, so whatever a C library prints (LAPACK's ``** On entry to DLASCL ...``, XLA logs) goes
 to stderr; Python's ``sys.stdout`` writes to a duplicate of the real stdout.
@@ -27,7 +30,8 @@ from jturbo import __version__
 from jturbo.errors import JturboError
 
 #: command modules, in the order ``jturbo --help`` lists them
-_COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator", "import", "mvem")
+_COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator", "import", "mvem",
+             "cache")
 #: command -> module name, where the command is a Python keyword
 _MODULES = {"import": "import_"}
 
@@ -84,6 +88,10 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args) -> int:
     from jturbo.io.atomic import OutputExistsError
 
+    if getattr(args, "compile_cache", True):  # every command but `jturbo cache` (jturbo.runtime)
+        from jturbo.runtime import enable_cache
+
+        enable_cache()
     try:
         return int(args.handler(args))
     except OutputExistsError as e:  # the Python API's message says overwrite=True; here it is --force

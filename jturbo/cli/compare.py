@@ -34,65 +34,26 @@ families' solvers again, so on 2 cores it is slower than the default. N is cappe
 cores and the available memory (about 0.5 GB per worker, :func:`jturbo.lab.parallel.cap_workers`), with
 a warning on stderr.
 
-JAX's persistent compilation cache is enabled (:func:`enable_compilation_cache`): the first run compiles
-(cold), later runs load the compiled solvers from ``~/.cache/jturbo/jax`` (``$JTURBO_JAX_CACHE``
-overrides the folder; ``JTURBO_JAX_CACHE=off`` disables it). A folder that cannot be created or written
-gives one warning and the cache is off (reported as ``compilation cache: off``).
+JAX's persistent compilation cache is on, as for every command (:func:`jturbo.runtime.enable_cache`):
+the first run compiles (cold), later runs load the compiled solvers from ``~/.cache/jturbo/jax``
+(``$JTURBO_CACHE_DIR`` overrides the folder; ``JTURBO_NO_CACHE=1`` disables it). A folder that cannot
+be created or written gives one warning and the cache is off (reported as ``compilation cache: off``).
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 from jturbo.cli._common import add_input_arguments, command_line, input_path, warn, warn_all
 from jturbo.errors import JturboError
+from jturbo.runtime import enable_cache
 
-CACHE_ENV = "JTURBO_JAX_CACHE"
-
-
-def default_cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "jturbo" / "jax"
-
-
-def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
-    """Turn on JAX's persistent compilation cache (every compilation is stored, however quick).
-
-    Folder: ``path``, else ``$JTURBO_JAX_CACHE``, else ``~/.cache/jturbo/jax`` (``$XDG_CACHE_HOME`` honoured);
-    ``JTURBO_JAX_CACHE=off`` disables it. Returns the folder, or ``None`` when disabled or not writable
-    (then one warning on stderr, and JAX's configuration is left as it was).
-    """
-    import jax
-
-    env = os.environ.get(CACHE_ENV)
-    if path is None and env is not None and env.strip().lower() in ("off", "0", "no", "none", ""):
-        return None
-    folder = Path(path or env or default_cache_dir()).expanduser()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".jturbo-write-test.")  # the folder is writable
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        source = f"${CACHE_ENV}" if path is None and env else "the cache folder"
-        warn(f"compilation cache off: {source} {folder} cannot be written ({e.strerror or e})")
-        return None
-    jax.config.update("jax_compilation_cache_dir", str(folder))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-    try:  # JAX decides once per process whether the cache is used: make it decide again
-        from jax._src import compilation_cache
-
-        compilation_cache.reset_cache()
-    except Exception:  # a JAX without it: the cache applies from the next process on
-        pass
-    return folder
+#: the older name of :func:`jturbo.runtime.enable_cache`, kept for scripts and tests that import it here
+enable_compilation_cache = enable_cache
 
 
 def register(subparsers) -> None:
@@ -145,7 +106,7 @@ def run(args) -> int:
     with contextlib.ExitStack() as stack:
         # exits in reverse order: the helper processes are stopped before the temporary folder goes
         tmp = stack.enter_context(output_folder(out, force=args.force, inputs=[path], command=command_line()))
-        cache = enable_compilation_cache()
+        cache = enable_cache()  # already on (jturbo.cli.main): the folder, for the summary line
         executor = make_executor(workers) if workers > 1 else None
         stack.callback(_stop_on_exit, stack, executor)
         # one helper process, started first (it imports while this one reads the map and starts fitting):

@@ -30,10 +30,12 @@ from typing import Callable
 import jax
 import numpy as np
 
+from jturbo import _config  # noqa: F401  (float64 on, also in a worker that imports only this module)
 from jturbo.errors import JturboError
 from jturbo.fitting.batch import BatchSolver
 from jturbo.fitting.kernel import _shape_key, run
 from jturbo.fitting.problem import FitInputError, _is_numeric_leaf
+from jturbo.runtime import cache_location, enable_cache
 
 
 class BackendUnavailableError(JturboError, ImportError):
@@ -217,33 +219,33 @@ def _listener(event: str, **kwargs) -> None:
 
 
 def default_cache_dir() -> str:
-    """``$JTURBO_JAX_CACHE_DIR``, else ``~/.cache/jturbo/jax_compilation_cache``."""
-    env = os.environ.get("JTURBO_JAX_CACHE_DIR")
-    if env:
-        return env
-    return os.path.join(os.path.expanduser("~"), ".cache", "jturbo", "jax_compilation_cache")
+    """The cache folder of :func:`jturbo.runtime.cache_location` (``$JTURBO_CACHE_DIR``, the older
+    ``$JTURBO_JAX_CACHE_DIR``, a folder already given to JAX, else ``~/.cache/jturbo/jax``); ``""`` when
+    the cache is disabled (``JTURBO_NO_CACHE=1``)."""
+    folder, _ = cache_location()
+    return "" if folder is None else str(folder)
 
 
 def configure_worker(cache_dir: str | None, min_compile_time_s: float = 0.0) -> dict:
     """Prepare this (worker) process: float64 (``jturbo._config``) and JAX's persistent compilation cache.
 
     Idempotent. ``cache_dir=None`` uses :func:`default_cache_dir`; ``cache_dir=""`` leaves the cache
-    off. Must run before the process compiles anything (JAX decides once, at its first compilation,
-    whether the cache is used). Every compiled executable whose compilation took at least
-    ``min_compile_time_s`` is written (JAX's default, 1 s, would skip small solves).
+    off; the cache is set up by :func:`jturbo.runtime.enable_cache` (a folder that cannot be written:
+    one warning, cache off). Must run before the process compiles anything (JAX decides once, at its
+    first compilation, whether the cache is used). Every compiled executable whose compilation took at
+    least ``min_compile_time_s`` is written (JAX's default, 1 s, would skip small solves).
     """
-    import jturbo._config  # noqa: F401  (float64 is switched on there)
-
     if _WORKER["configured"]:
         return worker_info()
     if cache_dir is None:
         cache_dir = default_cache_dir()
     if cache_dir:
-        os.makedirs(cache_dir, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", cache_dir)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time_s))
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-        jax.monitoring.register_event_listener(_listener)
+        if enable_cache(cache_dir) is None:
+            cache_dir = ""
+        else:
+            if min_compile_time_s:
+                jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time_s))
+            jax.monitoring.register_event_listener(_listener)
     _WORKER.update(configured=True, cache_dir=cache_dir or None)
     return worker_info()
 

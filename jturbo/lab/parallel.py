@@ -62,9 +62,9 @@ def _init_worker(cache_dir: str | None, parent_pid: int | None = None):
 
     matplotlib.use("Agg")
     if cache_dir:
-        from jturbo.cli.compare import enable_compilation_cache
+        from jturbo.runtime import enable_cache
 
-        enable_compilation_cache(cache_dir)
+        enable_cache(cache_dir)
     import jax  # noqa: F401  (its exit handlers are registered before ours, so ours runs first)
 
     atexit.register(_exit_now)
