@@ -74,8 +74,10 @@ def _env_folder() -> tuple[str | None, str | None]:
 
 def cache_location() -> tuple[Path | None, str]:
     """Where :func:`enable_cache` without a path would put the cache, without touching anything:
-    ``(folder, source)``, folder None when the cache is disabled. ``source`` names what decided
-    (``"$JTURBO_CACHE_DIR"``, ``"$JTURBO_NO_CACHE"``, ``"jax_compilation_cache_dir"``, ``"default"``)."""
+    ``(folder, source)``, folder None when the cache is disabled. ``source`` names what decided:
+    ``"$JTURBO_NO_CACHE"``, ``"$JTURBO_CACHE_DIR"`` (or an older variable's name),
+    ``"jax_compilation_cache_dir"`` (a folder the user gave JAX), ``"jturbo"`` (the folder
+    :func:`enable_cache` set earlier in this process) or ``"default"`` (:func:`default_cache_dir`)."""
     import jax
 
     if os.environ.get(NO_CACHE_ENV, "").strip().lower() in _ON:
