@@ -12,7 +12,7 @@ from jturbo.errors import FitError, JturboError, MapValidationError
 from jturbo.maps import CompressorMap, TurbineMap
 from jturbo.io import read_map, write_map
 from jturbo.api import fit
-from jturbo import runtime  # noqa: F401  (jturbo.runtime.enable_cache(): the compilation cache for a script's own jit code)
+from jturbo import runtime  # noqa: F401  (jturbo.runtime.enable_cache() for a script's own jit code)
 
 from jturbo._config import __version__
 
