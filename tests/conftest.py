@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,11 @@ from testpaths import (  # noqa: F401  (re-exported for fixtures)
 )
 
 EXCLUDED = excluded_files()
+
+# The suite's compiled programs go to the repository's pytest cache, not the user's ~/.cache/jturbo/jax:
+# the lowest-precedence cache variable (jturbo.runtime), so a test that sets JTURBO_CACHE_DIR or
+# JTURBO_JAX_CACHE itself still wins; subprocesses inherit it.
+os.environ.setdefault("JTURBO_JAX_CACHE_DIR", str(REPO / ".pytest_cache" / "jturbo-jax"))
 
 
 @pytest.fixture(scope="session")
