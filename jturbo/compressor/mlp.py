@@ -18,10 +18,8 @@ two outputs from ONE network. The pressure-ratio output is normalised by the cen
                                                       where soft_unit underflows to 0 far outside the map)
 
 so Pi -> 1 at standstill for every network (§2.8 item 1 holds by construction) and the first output is a
-head coefficient (spec 01 §1.4). These normalisations are fixed, data-derived maps, not coefficients. On
-GT35V they lowered the best in-map cost from 2.7e-3 (``Pi = 1 + (Pi_ref - 1) y_0``, flow by its largest
-mapped value, efficiency weight 1/3) to 9.9e-4 (efficiency weight 0.27). 3 neurons: 17 coefficients, 4 (the
-default): 22 — Moraal's two networks.
+head coefficient (spec 01 §1.4). These normalisations are fixed, data-derived maps, not coefficients.
+3 neurons: 17 coefficients, 4 (the default): 22 — Moraal's two networks.
 
 The efficiency residual is weighted by w (one efficiency point weighs like w % of pressure-ratio error). The
 joint network trades the two errors off, so w decides where on that trade-off the fit lands. Default
@@ -31,13 +29,6 @@ EFF_TOLERANCE`` (0.5 % : 1.5 points = 1/3, the in-map accuracy asked of a map mo
 2^(k/4)``, k = -8 ... 4 (0.25 ... 2), so every weight gets its own ~30 starts; the winner is the start with
 the smallest **tolerance score** ``max(PR RMS / PR_TOLERANCE, efficiency RMS / EFF_TOLERANCE)`` (the weight
 is chosen per map by a stated criterion). A number fixes w for every start (selection by the same score).
-Measured on GT35V (51 points): w = 0.280, 0.486 % / 1.436 points, the same for seeds 0–5 (the previous
-procedure, a multistart at w0 and then its 4 best starts refitted at 13 weights, gave 0.467 % / 1.54 points:
-refits from w0's basins do not reach the basin the 0.28 starts find). No constant is fitted to GT35V: the
-weight grid is the previous procedure's (0.25 ... 2 x w0 in steps of 2^(1/4)); with 9 weights (0.5 ... 2) a
-PR-limited map such as the NASA HECC vaned diffuser lost 8 % in score. Other canonical maps (PR % /
-efficiency points): NASA HECC vaneless baseline 0.059 / 0.157, vaneless TD00 0.167 / 0.266, GSPy radcomp10
-2.92 / 1.70 (previous procedure 2.90 / 1.67), HECC vaned diffuser 3.03 / 2.02 (previous 3.03 / 2.03).
 
 **Model I** (:class:`CompressorMLPModel1`, ``mlp_model1``): flow from (speed, pressure ratio), one output,
 ``u = [2 N / N_ref - 1, 2 (Pi - 1) / (Pi_ref - 1) - 1]``, ``m = m_ref y_0`` (13 coefficients with 3
@@ -55,19 +46,14 @@ every mapped point, plus (Model II) w x the efficiency error in fractions. Multi
 default): ``n_starts`` (default 384) deterministic starts — start 0 the seeded Glorot-uniform initialisation,
 the others uniform in the Glorot ranges (biases b1 in +-1, b2 +-0.3 around the data mean) — solved by the
 engine's Levenberg–Marquardt step (:mod:`jturbo.fitting.levenberg_marquardt`) in ONE vmapped, compiled
-program (:mod:`jturbo.compressor.mlp_lm`: analytic network Jacobian, ~8x cheaper than ``jacfwd``) with
+program (:mod:`jturbo.compressor.mlp_lm`: analytic network Jacobian) with
 **successive halving**: all starts run ``max_steps / 8`` steps (default max_steps 240: 30); the quarter
 with the smallest tolerance score continues ``max_steps / 4`` more (60), the best sixteenth of the starts
 ``5 max_steps / 8`` more (150), and the best of those alone up to ``FINAL_STEPS`` (3000) more, to
-convergence. Each continuing start keeps its LM state. Measured on GT35V (2-core CPU shared with other
-jobs, the previous procedure in the same conditions in brackets): warm 0.45 s at 384 starts (1.9 s at 64,
-4.8 s at 256), 0.11 s at 64; cold 5.5 s (9.2 s); since the block-built normal equations and the shared
-per-lane step of :mod:`jturbo.compressor.mlp_lm` ~0.40 s warm at 384 starts, and the nine fits of a lab
-comparison 5.3 s in a fresh process (tracing and cache loading included, 6.9 s before). One compiled
-program per (starts, point bucket, network), so the lab's fits of a map share it. With
-64 starts GT35V gives 0.451 % / 1.62 points: ~30 starts per weight are needed. Only 1 of the 384 starts
-reaches the winning basin (success 0.3 %, 4 % of the fully-run starts). Model I uses the same program with
-the score flow RMS / ``SUCCESS_FLOW_RMS`` (GT35V: 2.65 % flow RMS, 0.17 s warm, before 1.7 s).
+convergence. Each continuing start keeps its LM state. One compiled
+program per (starts, point bucket, network), so the lab's fits of a map share it. About 30 starts per
+weight are needed to reach the best basin reliably. Model I uses the same program with
+the score flow RMS / ``SUCCESS_FLOW_RMS``.
 ``method="adam"`` (Adam, optax) and ``penalised_multistart=True`` use the engine's
 :func:`jturbo.fitting.multistart` at the fixed weight w (w0 by default, no spreading), lowest final cost
 wins.
@@ -77,19 +63,11 @@ multistart (the winner first) are refitted in one batch (:func:`jturbo.fitting.f
 steps) at the winner's weight with ``physics_weight`` x the virtual-point penalties added, on a grid of
 ``MLP_GRID_SPEEDS`` x ``MLP_GRID_FLOWS`` points (denser than the default: between grid speeds a network
 can still cross or rise); the lowest penalised cost wins and continues alone to convergence (the penalties'
-pressure ratio has an analytic derivative, :mod:`jturbo.compressor.mlp_polish`: half the cost of
-``jacfwd`` through the network at the ~4000 virtual points; GT35V physics fit 1.8 s warm, before 7.0 s).
+pressure ratio has an analytic derivative, :mod:`jturbo.compressor.mlp_polish`).
 Model II uses penalties 1–6 of :func:`jturbo.compressor.physics.penalty_residuals` (the efficiency penalty
 is left out, see :func:`_penalties_ii`); Model I states the requirements through the Model I network
-(:func:`model1_penalties`). GT35V, physics_weight 3: 0.659 % / 1.01 points (plain 0.486 % / 1.436: PR
-+0.17 points, efficiency -0.43), §2.8 items 1, 2, 4, 5, 6 pass on the 20 krpm–zero-flow grid; Model I
-4.03 % flow RMS. On the default sanity grid (from 10 % of the lowest speed), with the monotone penalty
-weighted by sqrt(F - 1) (:mod:`jturbo.compressor.physics`, penalty 3), item 2 passes on GSPy radcomp10,
-HECC TD00, TD01 and Eckardt A (without the factor it failed on the first two) and still fails on the
-HECC vaned diffuser (5 of 24 grid lines: 3 below the map, 2 near its top), HECC vaneless baseline (1),
-Eckardt O (6) and NPSS axi3_2 (2, far below the map). Penalising all
-starts instead (``penalised_multistart=True``) costs ~40x the time; the statistics are then those of the
-penalised starts.
+(:func:`model1_penalties`). ``penalised_multistart=True`` penalises all starts instead (far slower); the
+statistics are then those of the penalised starts.
 
 Statistics (:func:`multistart_statistics`): every start's state **when it stopped** — the end of the last
 halving stage it took part in (``stage``; ``n_steps``; ``fully_run``: it ran every batch stage, i.e. was
@@ -102,6 +80,8 @@ acceptance tolerances (Model II: pressure-ratio RMS <= ``SUCCESS_PR_RMS`` = 0.5 
 are over all starts as they stopped (mixed budgets and weights), ``cost_quantiles_fully_run`` over the
 fully-run ones, ``score_quantiles`` over the (weight-independent) scores.
 A network has no meaningful parameter covariance (hidden-unit symmetries): standard errors are NaN.
+
+Measured accuracy, timings and the procedures this one replaced: docs/notes/compressor_mlp.md.
 """
 
 from __future__ import annotations

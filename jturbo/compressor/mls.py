@@ -21,9 +21,8 @@ model *is* the trend — finite, bounded, C¹ — instead of garbage. The trends
   law cannot be continued there; :mod:`jturbo.compressor.mls_trend`). ``trend="mlp"``: the MLP family's
   Model II network (:class:`jturbo.compressor.mlp.CompressorMLP`, ``mlp_starts`` = 64 starts, as the lab
   runs the mlp family) fitted on the same points as the MLS (in the lab's protocols the whole family,
-  network included, is refitted on each fold: no leakage), held fixed while the radii are chosen (see
-  "MLP trend" below). Other alternatives: ``"canova"``
-  alone (coefficients frozen above the top mapped Mach number), ``"similarity"`` alone, an
+  network included, is refitted on each fold: no leakage), held fixed while the radii are chosen.
+  Other alternatives: ``"canova"`` alone (coefficients frozen above the top mapped Mach number), ``"similarity"`` alone, an
   affinity-law head parabola (``"affinity"``), or ``"none"`` (Pi_T = 1: plain MLS of the measured
   values, Pi = 1 + MLS(Pi_i - 1) = MLS(Pi_i), (2.34) as printed, falling back to Pi = 1 where there is
   no data);
@@ -43,10 +42,7 @@ is held at its boundary value along each line (:func:`jturbo.compressor.mls_kern
 there the trend's shape rules (monotone branch, spec 02 §2.8 item 2). Across speed the correction fades
 out (C²) within ``TAPER_BELOW`` = ``TAPER_ABOVE`` = 2 median line spacings below the lowest and above
 the highest mapped line (:func:`jturbo.compressor.mls_kernel.speed_taper`); further out the model is the
-trend alone. Two spacings on both sides: a neighbouring line one spacing outside the map keeps half of
-the boundary lines' correction (their local polynomial is constant across speed there: only one line
-is in the support), which measured better than dropping it (GT35V, lowest line left out: 2.2 % RMS
-with one spacing, 1.1 % with two; other maps in the measurements below).
+trend alone.
 
 Fitted quantities (spec 02 §2.1: "the weight function's support radius ... and optionally an anisotropic
 scale per axis"):
@@ -77,16 +73,10 @@ scale per axis"):
    ``PHYSICS_GRID_MLP`` = 80 speeds x 24 flows (as dense in speed as the MLP family's own penalty grid:
    between grid speeds a network can still rise or cross).
 
-   Limitation (measured, not solved): GT35V passes spec 02 §2.8 items 1, 2, 4, 5, 6; on the lab's default
-   sanity grid (321 flows a line) with ``physics_weight`` 3 item 2 fails on the other canonical maps, with
-   rises of 1e-5 to 1e-3 relative per 1/320 of a line (more on radcomp10, whose measured chokes are
-   vertical). The failing lines have their maximum at zero flow: the Canova trend falls
-   monotonically from zero flow (the form (2.40) has no hump), left of the surge points the model is that
-   trend times the held correction, and where the measured line peaks right of its surge point (HECC
-   vaneless 0.85 line +0.7 %, TD00/TD01 lowest lines +1.1/+1.2 %, every Eckardt O line +1.5 to +3.2 %,
-   NPSS axi3_2) or is flat there (Eckardt A), the model rises again from the surge point to the measured
-   peak: a rise right of a top at zero flow. The refit cannot give the Canova form a surge branch (a
-   zero-flow head below the peak); that needs a trend with one. Fixed larger radii help on some maps only.
+   With ``trend="mlp"`` use ``physics_weight >= 2``: at 1, two lines below the GT35V map touch near their
+   line end (spec 02 §2.8 item 4). Known limitation: on maps whose measured lines peak right of their
+   surge point, §2.8 item 2 (monotone branch) can fail left of the surge points, as the Canova trend has
+   no surge branch (measured: docs/notes/compressor_mls.md).
 
 Valid range. :meth:`MLS.flow_limits` ends each speed line where the trend head reaches zero
 (Pi_T = 1; capped at 1.5 x the largest mapped flow). The model is defined and finite for every finite
@@ -117,108 +107,10 @@ exactly for ``MACH_LINEAR`` = 1 line spacing above the top line and saturates wi
 more (below the lowest line likewise); the blend weight beta of the default trend reaches 1 one spacing
 above the top line. With ``trend="canova"`` the band is the Canova freeze ``(0, MACH_FREEZE)``.
 
-Measured (leave one speed line out, the lab's ``loso`` protocol: the whole family refitted without the
-line, pressure-ratio RMS on it; before = Canova trend frozen above the map, tapers 1/2 spacings):
-
-=============================  ==================  ================  ====================
-map                            all lines           top line          lowest line
-=============================  ==================  ================  ====================
-GT35V                          5.03 % -> 2.40 %    12.38 -> 5.65 %   2.22 -> 1.09 %
-gspy radcomp10                 5.52 % -> 4.34 %    11.89 -> 6.06 %   5.76 -> 5.76 %
-NASA HECC vaned diffuser       14.63 % -> 8.08 %   30.79 -> 6.76 %   9.79 -> 9.04 %
-NASA HECC vaneless baseline    0.67 % -> 0.77 %    0.33 -> 0.83 %    0.48 -> 0.39 %
-NPSS axi3_2                    7.99 % -> 7.93 %    3.89 -> 2.46 %    21.02 -> 21.02 %
-=============================  ==================  ================  ====================
-
-Interior lines are unchanged (the trend on the map is the Canova one): GT35V 0.92 % RMS.
-
-MLP trend (``trend="mlp"``). The network (22 coefficients) follows the map's line shapes much more
-closely than the grey-box trends and extrapolates the GT35V top line better (its head is normalised by
-n² and the flow by the affine line end), so the MLS only corrects a small residual. Fit: 1. the plain
-network (``CompressorMLP(n_starts=mlp_starts).fit`` on the fit's points; its results are stored as
-``trend_*``); 2. the radii by LOSO, trend held; 3. with ``physics_weight > 0`` the network's weights
-refitted with the penalties of the whole model (stage 3 above). Rule for the physics path: one penalty
-stage, on the whole model, for every trend; the MLP family's own penalised fit is not used (it shapes
-the network alone, and the MLS correction can then still bend a flat line top: measured on GT35V, a
-rise right of the top at 98.7 krpm with its weight 3). GT35V, spec 02 §2.8 items 1, 2, 4, 5, 6 on the
-20 krpm–zero-flow grid: pass at ``physics_weight`` 2, 3, 5, 10 (in-map pressure-ratio RMS 0.36 % ->
-0.78–0.88 %); at 1 item 4 fails (two lines below the map, at 20 and 25 krpm, touch near their line
-end), so use ``physics_weight >= 2`` with this trend. Lab, leave one speed line out, pressure-ratio
-RMS (``trend="mlp"`` vs the default in brackets; lines lowest..top):
-
-=============================  ==================  ====================================================
-map                            all lines           per line, mlp trend
-=============================  ==================  ====================================================
-GT35V                          0.97 % (2.40 %)     0.46 0.27 0.37 0.34 0.33 1.03 2.09
-NASA HECC vaneless baseline    0.34 % (0.77 %)     0.50 0.15 0.17 0.44
-NPSS axi3_2                    4.20 % (7.93 %)     1.34 2.33 1.99 1.03 5.11 6.74 7.45 4.64 2.65 2.96
-gspy radcomp10                 26.3 % (4.34 %)     11.1 5.52 3.07 2.63 3.23 3.88 16.3 74.2 15.3
-NASA HECC vaned diffuser       2027 % (8.08 %)     6150 6.15 3.82 3.93 22.7 3.27 16.0
-=============================  ==================  ====================================================
-
-On the last two maps (near-vertical choke segments) the network fitted without a line puts the choke of
-that line at the wrong flow and the pressure-ratio error at a fixed flow explodes (orthogonal distance
-2.42 % vs 2.59 % on radcomp10, 3.83 % vs 1.72 % on the vaned diffuser): the MLP trend is not the default.
-In-map pressure-ratio RMS: GT35V 0.36 % (0.55 %). Efficiency with ``eff_trend="mlp"`` (LOSO RMS,
-points; default in brackets): GT35V 1.60 (2.69), in map 0.32 (0.70); HECC vaneless baseline 0.41 (0.64);
-axi3_2 3.58 (4.88); radcomp10 19.0 (3.66: the same fold as above, 55.6 on its line); HECC vaned
-diffuser 6.57 (4.17). Cost: the lab's 11 GT35V fits (in_map, drop_*, 7 loso folds), warm, 2-core CPU
-shared with other jobs: 1.7–1.8 s against 1.1–1.4 s for the default trend (the network's multistart:
-with 32 starts 1.6 s and 0.99 % LOSO, with 16 starts 1.13 %).
-
-The thesis' figure and what it covers (seed 000, §2.4.1): the MLS "is able to predict flow curves between
-two measured turbo compressor speeds. The error is found to be around ±1%", and "it cannot extrapolate to
-low turbo compressor speeds". Measured like that (every interior GT35V line left out in turn, predicted
-from the others, RMS over all its points): 0.92 % with the default trend (in map 0.55 %). The end lines
-left out are extrapolations in speed, outside the thesis' claim: all lines together 2.40 % (default) and
-0.97 % (``trend="mlp"``, not the default for the reasons above); the GT35V top line chokes steeply at a
-lower flow than the lines below predict.
-
-Rules tried for the line above the map and not adopted (lab ``loso``, pressure-ratio RMS of the *top*
-line left out, default in the first column; every rule evaluated with the left-out line unseen, on
-GT35V / HECC vaneless baseline / Eckardt A / Eckardt O / HECC TD00 / NPSS axi3_2 / HECC vaned diffuser
-/ GSPy radcomp10; interior and lower lines are unchanged by all of them, the trend on the map being
-Canova's):
-
-=================================================================  =====================================================
-rule                                                               top line [%]
-=================================================================  =====================================================
-default (similarity above the map)                                 5.65 0.83 2.20 1.74 0.88 2.46 6.76 6.06
-saturating line end q_end = Q tanh((e0 + e1 N)/Q) fitted to the    6.84 1.04 3.35 1.71 1.18 2.13  –    –
-  lines' Pi = 1 flows (the similarity trend's x)
-frozen Canova, flow scaled by the choke-flow growth (N/N_top)^p,   5.23 0.33 1.43 1.00 1.05 5.29 30.8 11.9
-  p = local log-slope of the top two lines' largest flows in [0, 1]
-Canova's top line scaled: flow (N/N_top)^p, head (N/N_top)^p_h,   4.73 1.39 1.78 0.71 2.08 11.3 6.27 11.9
-  p, p_h local log-slopes of the top two lines (largest flow, head)
-  the same, p <= 1 and p_h <= 2 (similarity bounds)                4.73 0.61 1.78 0.71 0.87 11.3 48.7 7.60
-similarity shape frozen at the top line (n_e = 1 above)            7.32 0.25 1.19 0.88 0.90  –    –    –
-similarity cubic in x (4 x 3 coefficients)                         4.27 3.65 0.79 1.89 0.83 7.89 6.97 12.4
-similarity rational in x (pole in x quadratic in speed)            19.3 0.52 12.1 1.02 1.24 7.34 11.9  –
-similarity anchored to the Canova top line along constant x        6.22 0.70 1.41 2.24 0.79 3.04 6.34 6.64
-similarity weighted towards the top lines, exp(-(1-n)/spacing)     5.93 0.47 2.20 1.74 0.68 10.8 38.1  –
-per fold, the trend that best predicts the fold's own top line     5.65 0.83 2.20 1.74 1.05 2.46 6.76 11.9
-  from the lines below it (default vs the choke-scaled Canova)
-=================================================================  =====================================================
-
-No rule improves the top line of every map; the inner validation chooses wrongly on GT35V (the fold's
-top line 119 krpm is predicted better by the similarity trend, 3.6 % vs 5.7 %, the 133 krpm line worse)
-and on radcomp10. The choke flow growth of the next line is what decides: with the frozen Canova shape
-of the GT35V top training line, a flow scale of 0.95 x proportional to speed (measured: 0.944) gives
-2.3 %, 0.97 gives 6.3 %; the top two training lines give 0.965 (5.2 %), global affine / concave
-quadratic / saturating-exponential fits of all the lines' largest flows 1.03 / 0.98 / 1.00.
-
-Trend chosen per fit by nested cross-validation (tried, not adopted): in every outer fold, the lab's
-``loso`` of the MLS with the default and with the MLP trend on the fold's own lines (each inner fit
-refitted without its line), the trend with the smaller inner RMS used. Outer LOSO RMS, default / MLP /
-chosen: GT35V 2.40 / 0.97 / 2.36 % (the three top folds choose the default: in them the MLP extrapolates
-its own top line worse, inner 3.0 vs 3.6, 3.3 vs 4.9, 1.84 vs 1.94 %), HECC vaneless 0.77 / 0.34 / 0.34,
-radcomp10 4.34 / 26.3 / 4.34, HECC vaned 8.08 / 87.9 / 8.36, axi3_2 7.93 / 4.20 / 4.16, TD00 0.76 / 13.0 /
-0.76, TD01 0.81 / 2.03 / 0.81, Eckardt A 1.19 / 0.88 / 1.19, O 1.07 / 1.20 / 1.07. A safe selector (it
-never loses much) but it does not reach the thesis' figure on GT35V, at about (lines - 1) x 2 extra fits
-per fit. Restricting the inner score to the inner interior lines picks the MLP on the HECC vaned diffuser
-(87.9 %). Where the MLP trend fails it is a cliff: the network reproduces the near-vertical choke segments
-of the neighbouring lines with a steep tanh, and for the left-out line the cliff lies a little left of its
-choke points (radcomp10 line 0.965: trend 0.02 at a measured 7.8; TD00 line 0.95: 0.25 at 3.77).
+The ``"mlp"`` trend is an option, not the default: where a map has near-vertical choke segments the
+network fitted without a line can put that line's choke at the wrong flow. Measurements (leave one speed
+line out per map, the MLP trend, the thesis' ±1 % figure) and the rules tried for the line above the map
+and not adopted: docs/notes/compressor_mls.md.
 """
 
 from __future__ import annotations
