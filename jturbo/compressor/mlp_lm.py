@@ -13,11 +13,10 @@ scaling, acceptance and termination unchanged); this module supplies
 
   and the residual of output k is an elementwise map ``r_k = g_k(y_k)`` (relative pressure-ratio or flow
   error, weighted efficiency error), so ``dr_k/dtheta = g_k'(y_k) dy_k/dtheta`` (``g_k'`` by forward-mode
-  differentiation of the scalar map). About 8x cheaper than ``jacfwd`` of the whole residual. The solver
+  differentiation of the scalar map), much cheaper than ``jacfwd`` of the whole residual. The solver
   never forms J: :func:`normal_equations` builds ``J^T J``, ``J^T r`` and ``|r|^2`` block by block from
   the per-point factors (first layer ``u~ (x) a_k``, second layer ``g_k [h, 1]``), a third of the products
-  of ``[J r]^T [J r]`` (GT35V multistart, 384 lanes: 7.0 -> 5.0 ms per batched linearisation; the nine
-  MLP fits of a lab comparison in a fresh process 6.9 -> 5.3 s); :func:`rows_and_jacobian` is the explicit
+  of ``[J r]^T [J r]`` (timings: docs/notes/compressor_mlp.md); :func:`rows_and_jacobian` is the explicit
   Jacobian (tests, diagnostics).
 * :func:`halving_kernel`: ONE compiled program that runs every lane (start) for ``stages[0].steps``
   LM steps, keeps the ``stages[1].keep`` lanes with the smallest tolerance score

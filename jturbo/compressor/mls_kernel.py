@@ -53,10 +53,7 @@ in the support or that eigenvalue is below ``RANK_TOL``.
 Evaluation (speed): :func:`local_value` forms A and B y from raw weighted moments of the node coordinates
 (a matrix product over the nodes when vmapped over queries) shifted to the query by the binomial
 expansion written as two small matrix products (:func:`_shifted_moments`); :func:`local_value_direct` is
-the direct form (equal to rounding, tested). Measured on GT35V (64 padded nodes, 16384 queries, 2-core
-CPU): 64 ms (direct) -> 21 ms per prediction call. The expansion written out term by term evaluated in
-14 ms but traced 545 operations per quadratic local value (190 now): in a fresh ``jturbo compare``
-process the tracing and lowering of the MLS programs cost more than all their evaluations.
+the direct form (equal to rounding, tested). Timings of the two forms: docs/notes/compressor_mls.md.
 """
 
 from __future__ import annotations

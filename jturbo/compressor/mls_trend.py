@@ -12,8 +12,7 @@ and below the mapped speeds, the similarity trend above them, blended geometrica
 with ``a`` = one median line spacing (``band[0]``, see :mod:`jturbo.compressor.mls`). Why: the rational
 form (2.40) describes the mapped lines best (its pole gives the steep choke), but its linear Mach law
 (2.41) cannot be continued above the map — the fitted k3(Ma) moves the pole into the flow range of a
-higher line (measured on GT35V, top line left out: 261 % RMS with a linear continuation, 12.4 % with the
-coefficients frozen) — while the similarity law below has no pole and carries the measured trend of the
+higher line (docs/notes/compressor_mls.md) — while the similarity law below has no pole and carries the measured trend of the
 line shapes with speed.
 
 Pressure-ratio trend ``kind="similarity"`` (head coefficient over the line-end-normalised flow)::

@@ -24,10 +24,7 @@ compiled fit):
   (the limit held constant in the derivatives: a family's pole guard is not a place to evaluate). A
   limit of 0 is an empty valid range (the head is below Pi = 1 already at zero flow, e.g. a Canova line
   far below the map whose zero-flow head k1/k3 < 0): that line collapses to the point q = 0, where
-  penalties 2 and 4 still see its zero-flow pressure ratio. (It used to run to ``q_end``, far beyond
-  the model's range, where the crossing penalty against the next line was large; the refits then moved
-  the Canova pole below zero flow at standstill: HECC TD00, Pi(N_eps, 0) = 0.3, the ratio floor, for the
-  ``canova``, ``jensen_kristensen``, ``mls`` and ``hybrid`` families.)
+  penalties 2 and 4 still see its zero-flow pressure ratio (why: docs/notes/compressor_families.md).
 
 Normalisation constants in the grid: ``pr_max`` (largest mapped pressure ratio), ``flow_max`` (largest mapped
 flow), the speeds and the affine line end ``choke = (c0, c1)``.
@@ -45,10 +42,8 @@ Levenberg–Marquardt works). With P the pressure ratio on the grid (S speeds x 
    constant); the finite difference integrates ``relu(dPi/dq)`` over one grid cell. The factor makes the
    cost of a smooth rise independent of the grid density: a relative rise R spread over a fraction a of a
    line costs R² / a (R² over the whole line: as much as an error R at one measured point), where without
-   it the cost fell as 1/(F - 1) and a rise of ~1 % spread along a line was nearly free (measured with
-   ``physics_weight`` 3: the MLP family then left rises on 6 of 8 canonical compressor maps besides GT35V,
-   4 with the factor; the MLS and hybrid families change by -2 to +2 of 24 grid lines a map, their
-   rises having another cause, see :mod:`jturbo.compressor.mls`). Left of the maximum,
+   it the cost fell as 1/(F - 1) and a rise of ~1 % spread along a line was nearly free
+   (measurements: docs/notes/compressor_families.md). Left of the maximum,
    ``sqrt(F - 1) relu(P[:, i] - P[:, i+1]) / Pl``: the surge branch rises to the top (each line is unimodal). Without
    it a line whose zero-flow pressure ratio just exceeds its hump has a dip followed by a rise right of its
    maximum — between two grid speeds, where item 2 would not see it;
@@ -66,9 +61,8 @@ Levenberg–Marquardt works). With P the pressure ratio on the grid (S speeds x 
 7. efficiency (when given): ``relu(delta - eta) + relu(eta - (1 - delta))`` with ``delta = EFF_MARGIN``
    (§2.8 item 5, efficiency inside (delta, 1 - delta)). Through a saturating guard (``soft_unit``) the
    penalty's gradient vanishes where the guard saturates: there the guard keeps eta inside [0, 1) and the
-   penalty acts near the margin only. (Passing a network's raw, unguarded output instead makes the penalty
-   lift every extrapolated efficiency above delta: on GT35V that costs the 22-coefficient MLP 4 points of
-   in-map efficiency error.)
+   penalty acts near the margin only; pass the guarded efficiency, not a network's raw output (which
+   the penalty would lift above delta everywhere it extrapolates, at a cost in in-map accuracy).
 
 :func:`refine_with_physics` polishes any family's fit with these penalties (module-level residuals, cached
 per family and direction, so repeated fits compile once).

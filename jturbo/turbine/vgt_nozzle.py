@@ -19,8 +19,9 @@ by the centrifugal head of spec (2.52): Pi_eff = Pi beta_0(N) / (1 - g(xi)) with
 (:func:`jturbo.turbine.scales.zero_flow_ratio`); the curves then meet the abscissa at
 beta = beta_0(N) / (1 - g(xi)). Why it is the default: a radial turbine's zero-flow expansion ratio rises
 with speed (the rotor pumps against the flow), and Moraal's speed-independent form only fitted his
-turbine 2. On the measured turbotools fixed-geometry map the speed-independent form (``centrifugal=False``,
-the source's model exactly) leaves 3.8 % RMS flow error, the default 1.45 %. With c = 0 the two coincide.
+turbine 2 (on the turbotools map the default fits the flow more than twice as closely:
+docs/notes/turbine_families.md); ``centrifugal=False`` is the source's model exactly. With c = 0 the
+two coincide.
 
 m_ref = ``scales.flow_ref`` (A dimensionless). Efficiency: the U/C quadratic of
 :mod:`jturbo.turbine.efficiency`. Parameters ``{"flow": {"A": (Da + 1,), "g": (Dg + 1,)[, "c": ()]},
