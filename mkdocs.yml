@@ -1,0 +1,128 @@
+# The jturbo documentation site: `make docs` serves it, `make docs-build` builds it (strict), `make test`
+# builds it after pytest. How it is put together (executed notebooks, generated reference): docs/development.md.
+site_name: jturbo
+site_description: Turbocharger map fitting and engine system identification in pure, differentiable JAX
+repo_name: jturbo
+docs_dir: docs
+site_dir: build/site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - navigation.indexes
+    - content.code.copy
+    - search.highlight
+
+hooks:
+  - tools/docs_hooks.py   # executed notebooks from build/notebooks/; reference pages list the modules on disk
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      include: ["*.ipynb"]
+      execute: false          # the notebooks come executed (tests/notebook_run.py, tools/docs_hooks.py)
+      include_source: true
+      cache_dir: build/mkdocs-jupyter
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            extensions:
+              - tools/griffe_sphinx_roles.py:SphinxRolesAsCode   # Sphinx roles -> inline code
+            # the docstrings are prose with equations; parameter lists are not typed sections
+            docstring_style: google
+            docstring_options:
+              warnings: false
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_symbol_type_heading: true
+            members_order: source
+            heading_level: 2
+            filters: ["!^_"]
+            merge_init_into_class: true
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.details
+  - pymdownx.superfences
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+
+exclude_docs: |
+  _*
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - User guide:
+      - guide/index.md
+      - "jturbo info": guide/info.md
+      - "jturbo plot": guide/plot.md
+      - "jturbo convert": guide/convert.md
+      - "jturbo import": guide/import.md
+      - "jturbo families": guide/families.md
+      - "jturbo fit": guide/fit.md
+      - "jturbo compare": guide/compare.md
+      - "jturbo wiebe": guide/wiebe.md
+      - "jturbo actuator": guide/actuator.md
+      - "jturbo mvem": guide/mvem.md
+      # a new command gets its page guide/<command>.md here, in the order of `jturbo --help`
+      # (docs/development.md, "Adding a command's page")
+      - Result folders, --force, interrupts: guide/result-folders.md
+      - "--json output": cli_json.md
+      - Python API: guide/python.md
+  - Lab protocol: lab-protocol.md
+  - Model reference:
+      - reference/index.md
+      - Compressor families: reference/compressor.md
+      - Turbine families: reference/turbine.md
+      - Combustion and Wiebe: reference/combustion.md
+      - Wastegate actuator: reference/actuator.md
+      - Engine cycle: reference/engine.md
+      - MVEM: reference/mvem.md
+      - Lab: reference/lab.md
+      - Fitting engine: reference/fitting.md
+  - Topics:
+      - Physics-informed extrapolation and the families' study: families.md
+      - Grey-box accuracy on the canonical maps: compressor_greybox_accuracy.md
+      - Identification (Wiebe, actuator, control): identification.md
+      - Multi-zone diesel cycle: engine_cycle.md
+      - Mean value engine model: mvem.md
+      - The fitting engine: fitting.md
+      - Scaling batch fits out: scaling.md
+  - Formats: formats.md
+  - Performance: performance.md
+  - Architecture:
+      - architecture.md
+      - Fitting engine contract: fitting_contract.md
+  - Notebooks:
+      - notebooks/compressor_families.ipynb
+      - notebooks/data_driven_families.ipynb
+      - notebooks/extrapolation_lab.ipynb
+      - notebooks/turbine_families.ipynb
+      - notebooks/wiebe_identification.ipynb
+      - notebooks/wastegate_actuator.ipynb
+  - Notes:
+      - notes/index.md
+      - notes/compressor_mls.md
+      - notes/compressor_mlp.md
+      - notes/compressor_families.md
+      - notes/turbine_families.md
+      - notes/lab_degenerate_statuses.md
+      - notes/fit_memory.md
+      - notes/engine_cycle.md
+      - notes/mvem_vep4.md
+      - notes/wastegate_dahl_refit.md
+  - Development:
+      - development.md
+      - Helpers' brief: HELPERS_BRIEF.md
