@@ -123,6 +123,7 @@ nav:
       - notes/engine_cycle.md
       - notes/mvem_vep4.md
       - notes/wastegate_dahl_refit.md
+      - notes/docs_build.md
   - Development:
       - development.md
       - Helpers' brief: HELPERS_BRIEF.md

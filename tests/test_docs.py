@@ -163,3 +163,24 @@ def test_sphinx_roles_read_as_markdown_code():
     assert roles.markdown_from_sphinx(text) == (
         "Fit by `jturbo.fitting.least_squares` (see `judge`):\n\n    y = a x\n\n\n    z = 1\n"
         "ratio a::b, `the fit`.")
+
+
+def test_docs_hook_executes_a_notebook_only_when_its_copy_is_missing_or_stale(tmp_path, executed_dir, monkeypatch):
+    hooks = _load_hooks()
+    folder = tmp_path / "notebooks"
+    folder.mkdir()
+    path = _notebook(folder / "tiny.ipynb", "print(6 * 7)")
+    monkeypatch.setattr(hooks, "NOTEBOOKS", folder)
+    assert hooks.ensure_executed_notebooks() == [executed_dir / "tiny.ipynb"]  # missing: executed
+    copy = nbformat.read(executed_dir / "tiny.ipynb", as_version=4)
+    assert copy.cells[0].outputs[0]["text"] == "42\n"
+    mtime = (executed_dir / "tiny.ipynb").stat().st_mtime_ns
+    hooks.ensure_executed_notebooks()  # current: not executed again
+    assert (executed_dir / "tiny.ipynb").stat().st_mtime_ns == mtime
+    _notebook(path, "print(6 * 8)")  # edited: executed again
+    hooks.ensure_executed_notebooks()
+    assert nbformat.read(executed_dir / "tiny.ipynb", as_version=4).cells[0].outputs[0]["text"] == "48\n"
+    _notebook(path, "1 / 0")  # a failing notebook stops the build, naming the notebook
+    from mkdocs.exceptions import PluginError
+    with pytest.raises(PluginError, match=r"notebooks/tiny.ipynb failed to execute.*ZeroDivisionError"):
+        hooks.ensure_executed_notebooks()

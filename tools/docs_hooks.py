@@ -27,7 +27,7 @@ REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
 CELL_TIMEOUT_S = 900  # per cell, as the slowest notebook test allows
 
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.append(str(REPO / "tests"))  # for notebook_run only: appended, so it shadows nothing
 from notebook_run import EXECUTED_DIR, executed_copy, executed_copy_is_current, run_notebook  # noqa: E402
 
 log = logging.getLogger("mkdocs.hooks.jturbo")
