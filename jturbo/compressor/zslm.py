@@ -24,7 +24,7 @@ Left of the ZSL (Pi > Pi_top, s < 0, towards surge), the linear extension (M36):
 
 with the choke-side width ``D(n) = exp(d0 + d1 n)`` (q_top + D is the flow the exponential approaches as
 the pressure ratio falls: the ZSLM choke flow) and the rate (M37) ``alpha(n) = exp(g0 + g1 n)`` (option
-``alpha="speed"``, the default: on GT35V it halves the error) or ``alpha(n) = exp(g0)``
+``alpha="speed"``, the default; why: docs/notes/compressor_families.md) or ``alpha(n) = exp(g0)``
 (``alpha="constant"``; g1 is then held at 0). (Z2) and (Z3) have
 the same value and slope dq/ds = D alpha at s = 0: the line is C¹ at the ZSL, bounded, and strictly
 monotone — so a ZSLM speed line has no positive-slope segment: measured points left of the true top of a
