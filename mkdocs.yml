@@ -2,7 +2,6 @@
 # builds it after pytest. How it is put together (executed notebooks, generated reference): docs/development.md.
 site_name: jturbo
 site_description: Turbocharger map fitting and engine system identification in pure, differentiable JAX
-repo_name: jturbo
 docs_dir: docs
 site_dir: build/site
 strict: true
@@ -58,9 +57,6 @@ markdown_extensions:
   - pymdownx.highlight
   - pymdownx.inlinehilite
 
-exclude_docs: |
-  _*
-
 nav:
   - Home: index.md
   - Getting started: getting-started.md
@@ -103,27 +99,27 @@ nav:
   - Formats: formats.md
   - Performance: performance.md
   - Architecture:
-      - architecture.md
+      - Layers and data flow: architecture.md
       - Fitting engine contract: fitting_contract.md
   - Notebooks:
-      - notebooks/compressor_families.ipynb
-      - notebooks/data_driven_families.ipynb
-      - notebooks/extrapolation_lab.ipynb
-      - notebooks/turbine_families.ipynb
-      - notebooks/wiebe_identification.ipynb
-      - notebooks/wastegate_actuator.ipynb
+      - Compressor grey boxes: notebooks/compressor_families.ipynb
+      - Data-driven compressor families: notebooks/data_driven_families.ipynb
+      - Extrapolation lab: notebooks/extrapolation_lab.ipynb
+      - Turbine families: notebooks/turbine_families.ipynb
+      - Wiebe identification: notebooks/wiebe_identification.ipynb
+      - Wastegate actuator: notebooks/wastegate_actuator.ipynb
   - Notes:
       - notes/index.md
-      - notes/compressor_mls.md
-      - notes/compressor_mlp.md
-      - notes/compressor_families.md
-      - notes/turbine_families.md
-      - notes/lab_degenerate_statuses.md
-      - notes/fit_memory.md
-      - notes/engine_cycle.md
-      - notes/mvem_vep4.md
-      - notes/wastegate_dahl_refit.md
-      - notes/docs_build.md
+      - MLS family: notes/compressor_mls.md
+      - MLP family: notes/compressor_mlp.md
+      - Compressor physics, buckets, ZSLM: notes/compressor_families.md
+      - Turbine families: notes/turbine_families.md
+      - Lab degenerate statuses: notes/lab_degenerate_statuses.md
+      - Fit memory: notes/fit_memory.md
+      - Engine cycle: notes/engine_cycle.md
+      - MVEM / VEP4: notes/mvem_vep4.md
+      - Wastegate Dahl refit: notes/wastegate_dahl_refit.md
+      - Docs build time: notes/docs_build.md
   - Development:
-      - development.md
+      - Tests and the docs site: development.md
       - Helpers' brief: HELPERS_BRIEF.md
