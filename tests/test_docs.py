@@ -163,6 +163,9 @@ def test_sphinx_roles_read_as_markdown_code():
     assert roles.markdown_from_sphinx(text) == (
         "Fit by `jturbo.fitting.least_squares` (see `judge`):\n\n    y = a x\n\n\n    z = 1\n"
         "ratio a::b, `the fit`.")
+    table = "Protocols:\n\n=====  ====\nname   fit\n=====  ====\nin     all\n=====  ====\n\nAfter."
+    assert roles.markdown_from_sphinx(table) == (
+        "Protocols:\n\n\n    =====  ====\n    name   fit\n    =====  ====\n    in     all\n    =====  ====\n\n\nAfter.")
 
 
 def test_docs_hook_executes_a_notebook_only_when_its_copy_is_missing_or_stale(tmp_path, executed_dir, monkeypatch):
