@@ -80,6 +80,9 @@ nav:
   - Lab protocol: lab-protocol.md
   - Model reference:
       - reference/index.md
+      - Maps, files, entry points: reference/core.md
+      - Files (io): reference/io.md
+      - Thermodynamics: reference/thermo.md
       - Compressor families: reference/compressor.md
       - Turbine families: reference/turbine.md
       - Combustion and Wiebe: reference/combustion.md

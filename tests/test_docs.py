@@ -104,11 +104,12 @@ def test_reference_marker_lists_every_public_module_on_disk_in_the_given_order()
     folder = REPO / "jturbo" / "compressor"
     on_disk = sorted(p.stem for p in folder.glob("*.py") if not p.stem.startswith("_"))
     assert "canova" in on_disk and "mls" in on_disk
-    page = "# t\n<!-- jturbo-modules jturbo.compressor order: mls no_such_module canova -->\ntext\n"
+    page = "# t\n<!-- jturbo-modules jturbo.compressor order: mls no_such_module canova skip: base -->\ntext\n"
     out = hooks.on_page_markdown(page, None, None, None)
     blocks = re.findall(r"^::: (\S+)$", out, flags=re.M)
     assert blocks[:2] == ["jturbo.compressor.mls", "jturbo.compressor.canova"]  # order first, unknown skipped
-    assert sorted(blocks) == sorted(f"jturbo.compressor.{n}" for n in on_disk)  # each public module once
+    # each public module once, except the skipped one
+    assert sorted(blocks) == sorted(f"jturbo.compressor.{n}" for n in on_disk if n != "base")
     assert blocks[2:] == sorted(blocks[2:])  # the rest alphabetically
     assert "jturbo-modules" not in out and out.startswith("# t\n") and out.endswith("text\n")
 

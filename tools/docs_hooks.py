@@ -6,10 +6,11 @@
    first, the same way the tests do. So ``make test`` (pytest, then ``mkdocs build --strict``) executes
    each notebook once, and ``make docs`` on a fresh clone executes them once and then reuses the copies.
    A notebook that fails to execute stops the build with the notebook's name and the cell's error.
-2. **Reference pages follow the code.** A line ``<!-- jturbo-modules PACKAGE [order: a b c] -->`` in a
-   page expands to one mkdocstrings ``::: PACKAGE.module`` block per public module of the package, found on
-   disk: the ``order`` names first (those that exist), then the others alphabetically. A module added,
-   renamed or removed changes the page with it, and no page names a module that does not exist.
+2. **Reference pages follow the code.** A line ``<!-- jturbo-modules PACKAGE [order: a b] [skip: c d] -->``
+   in a page expands to one mkdocstrings ``::: PACKAGE.module`` block per public module (or sub-package)
+   of the package, found on disk, except the ``skip`` names: the ``order`` names first (those that exist),
+   then the others alphabetically. A module added, renamed or removed changes the page with it, and no
+   page names a module that does not exist.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ sys.path.append(str(REPO / "tests"))  # for notebook_run only: appended, so it s
 from notebook_run import EXECUTED_DIR, executed_copy, executed_copy_is_current, run_notebook  # noqa: E402
 
 log = logging.getLogger("mkdocs.hooks.jturbo")
-MODULES_MARKER = re.compile(r"^<!--\s*jturbo-modules\s+([\w.]+)(?:\s+order:\s*([\w\s]+?))?\s*-->\s*$", re.M)
+MODULES_MARKER = re.compile(r"^<!--\s*jturbo-modules\s+([\w.]+)(?:\s+order:\s*([\w\s]+?))?"
+                            r"(?:\s+skip:\s*([\w\s]+?))?\s*-->\s*$", re.M)
 
 
 def ensure_executed_notebooks() -> list[Path]:
@@ -68,8 +70,8 @@ def public_modules(package: str) -> list[str]:
 
 
 def expand_modules_marker(match: re.Match) -> str:
-    package, order = match.group(1), (match.group(2) or "").split()
-    present = public_modules(package)
+    package, order, skip = match.group(1), (match.group(2) or "").split(), set((match.group(3) or "").split())
+    present = [n for n in public_modules(package) if n not in skip]
     names = [n for n in order if n in present] + [n for n in present if n not in order]
     return "\n\n".join(f"::: {package}.{name}" for name in names)
 
