@@ -125,4 +125,3 @@ nav:
       - Docs build time: notes/docs_build.md
   - Development:
       - Tests and the docs site: development.md
-      - Helpers' brief: HELPERS_BRIEF.md
