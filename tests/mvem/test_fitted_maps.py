@@ -71,3 +71,46 @@ def test_fitted_compressor_runs_to_a_plausible_steady_state(fitted):
     assert p_amb < o["p_ic_Pa"] < 3.0 * p_amb and o["p_im_Pa"] <= o["p_ic_Pa"] and o["p_em_Pa"] > o["p_im_Pa"]
     assert lim["omega_min"] <= o["omega_tc_rad_s"] <= lim["omega_max"]
     assert o["torque_Nm"] > 0.0
+
+
+@pytest.fixture(scope="module")
+def fitted_turbine():
+    fit = family_fit("canova_turbine")
+    model, params, lim = vep4.config("vep4_bounded")
+    fm = vep4.with_fitted_maps(model, turbine_fit=fit)
+    return fit, fm, params, lim
+
+
+def test_fitted_turbine_runs_to_a_steady_state_that_is_the_fit_and_balances(fitted_turbine):
+    """The VEP4 turbine replaced by a canova_turbine fit of the shared TurboTools fixed-geometry map."""
+    fit, fm, params, lim = fitted_turbine
+    assert [lk.option("model") for lk in fm.links if lk.kind == "turbine"] == ["fitted"]
+    u = vep4.inputs(*U)
+    o = compiled_steady_point(fm)(params, u, lim["y_init"])
+    assert bool(o["converged"])
+    o = {k: np.asarray(v) for k, v in o.items()}
+    p, T, omega, _ = (np.asarray(x) for x in fm.unpack(jnp.asarray(o["y"])))
+    i_in, i_out = fm.volume_index("exhaust_manifold"), fm.volume_index("turbine")
+    sc = fit.scales
+    theta = T[i_in] / sc.T_ref_K
+    n_corr = float(omega[0]) * 30.0 / np.pi / np.sqrt(theta) / sc.rpm_per_unit
+    beta = p[i_in] / p[i_out]
+    w_corr = float(o["W_t_kg_s"]) * np.sqrt(theta) / (p[i_in] / sc.p_ref_Pa)
+    m = bundled_map("turbine")
+    print(f"turbine point: n_corr {n_corr:.4g} (map {np.min(m.speed):.4g}..{np.max(m.speed):.4g}), "
+          f"ER {beta:.4g} (map {np.min(m.expansion_ratio):.4g}..{np.max(m.expansion_ratio):.4g}), "
+          f"w_corr {w_corr:.4g}, eta_t {float(o['eta_t']):.4g}, omega {float(omega[0]):.0f} rad/s")
+    # the MVEM's turbine is the fit: flow and efficiency are its predictions (independent predict API)
+    np.testing.assert_allclose(w_corr, float(fit.predict_mass_flow(n_corr, beta)), rtol=1e-9)
+    np.testing.assert_allclose(float(o["eta_t"]), float(np.clip(fit.predict_efficiency(n_corr, beta), 0.05, 1.0)),
+                               rtol=1e-9)
+    # mass balance at rest: turbine + wastegate = engine exhaust (air + fuel) = exhaust system
+    _, outs = evaluate(fm, params, jnp.asarray(o["y"]), u)
+    W_e = float(outs["engine"]["W_air"] + outs["engine"]["W_fuel"])
+    np.testing.assert_allclose(float(o["W_t_kg_s"] + o["W_wg_kg_s"]), W_e, rtol=1e-8)
+    np.testing.assert_allclose(float(outs["exhaust_system"]["W"]), W_e, rtol=1e-8)
+    P_t, P_c = float(outs["turbine"]["power"]), float(outs["compressor"]["power"])
+    np.testing.assert_allclose(P_t, P_c + params["shafts"]["turbo"]["xi"] * float(omega[0]) ** 2, rtol=1e-8)
+    assert P_t > 0.0 and 0.05 <= float(o["eta_t"]) <= 1.0
+    assert p[i_in] > p[i_out] > params["boundaries"]["ambient"]["p"]
+    assert lim["omega_min"] <= o["omega_tc_rad_s"] <= lim["omega_max"]
