@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.actuator.closed_loop import NOMINAL_V, step_metrics, voltage_series
+from jturbo.actuator.closed_loop import step_metrics, voltage_series
 from jturbo.actuator.control import (
     CONTROL_RATE_HZ,
     GainSchedule,
@@ -406,9 +406,4 @@ def simulate_loop(plant: CoupledPlant, params, act_params, bd: BoostDesign, p_re
         else np.full(K, np.nan), states=ys)
 
 
-def nominal_voltage(duration_s):
-    """13.9 V over ``duration_s`` (the series of :func:`jturbo.actuator.closed_loop.voltage_series`)."""
-    return voltage_series(duration_s)
-
-
-__all__ += ["NOMINAL_V", "CONTROL_RATE_HZ", "coupled_rhs", "mvem_steady", "ActuatorInputs", "nominal_voltage"]
+__all__ += ["CONTROL_RATE_HZ", "coupled_rhs", "mvem_steady", "ActuatorInputs"]
