@@ -69,8 +69,9 @@ def register(subparsers) -> None:
     r.add_argument("config", metavar="CONFIG",
                    help=f"configuration name ({', '.join(CONFIG_NAMES)}) or a folder of VEP4 parameter files")
     g = r.add_mutually_exclusive_group()
-    g.add_argument("--inputs", metavar="FILE.csv", help="input profile: time_s,throttle_deg,wastegate,speed_rpm[,lambda]")
-    g.add_argument("--scenario", metavar="NAME", help="built-in scenario (steps, benchmark; default steps)")
+    g.add_argument("--inputs", metavar="FILE.csv",
+                   help="input profile: time_s,throttle_deg,wastegate,speed_rpm[,lambda]")
+    g.add_argument("--scenario", metavar="NAME", help="built-in scenario (steps, part_load, benchmark; default steps)")
     r.add_argument("--out", metavar="DIR", help="results folder (new or empty), required")
     r.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="output sample rate [Hz] (default 100)")
     r.add_argument("--force", action="store_true",

@@ -474,7 +474,12 @@ class SolverOptions(NamedTuple):
     bound at ~0.2 ms there), ``"kvaerno5_chord"`` (diffrax' default chord iteration with a frozen Jacobian:
     its stage solves fail at large steps on this model, >50 % of the steps are rejected; kept for
     comparison). Step control: PI controller (``pcoeff``, ``icoeff``; 0, 1 is the plain I controller)
-    on the scaled state with one ``rtol``/``atol``."""
+    on the scaled state with one ``rtol``/``atol``. ``adjoint``: ``"recursive"`` (diffrax'
+    checkpointed reverse mode, default) or ``"forward"`` (``diffrax.ForwardMode``: ``jax.jvp``/``jacfwd``
+    through the solve, what Levenberg-Marquardt Jacobians of few parameters want; identification).
+    ``fixed_dt`` > 0: constant steps of that size instead of step control (the solution is then a smooth
+    function of the parameters; forward-mode tangents through the PI controller's step-size choices were
+    wrong by orders of magnitude on VEP4 transients, docs/notes/mvem.md)."""
 
     rtol: float = 1e-7
     atol: float = 1e-9
@@ -483,6 +488,8 @@ class SolverOptions(NamedTuple):
     solver: str = "kvaerno5"
     pcoeff: float = 0.3
     icoeff: float = 0.4
+    adjoint: str = "recursive"
+    fixed_dt: float = 0.0
 
 
 def _newton_root_finder():
@@ -509,12 +516,17 @@ def simulate(model: Model, params, y0, inputs, t_out, options: SolverOptions = S
     """
     t_out = jnp.asarray(t_out, float)
     term = diffrax.ODETerm(lambda t, y, args: rhs(model, args[0], y, args[1].evaluate(t)))
+    if options.fixed_dt > 0:
+        controller, dt0 = diffrax.ConstantStepSize(), options.fixed_dt
+    else:
+        controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol, pcoeff=options.pcoeff,
+                                           icoeff=options.icoeff)
+        dt0 = options.dt0
     sol = diffrax.diffeqsolve(
-        term, solver_for(options), t0=t_out[0], t1=t_out[-1], dt0=options.dt0, y0=jnp.asarray(y0, float),
-        args=(params, inputs), saveat=diffrax.SaveAt(ts=t_out),
-        stepsize_controller=diffrax.PIDController(rtol=options.rtol, atol=options.atol, pcoeff=options.pcoeff,
-                                                  icoeff=options.icoeff),
-        max_steps=options.max_steps, throw=False)
+        term, solver_for(options), t0=t_out[0], t1=t_out[-1], dt0=dt0, y0=jnp.asarray(y0, float),
+        args=(params, inputs), saveat=diffrax.SaveAt(ts=t_out), stepsize_controller=controller,
+        max_steps=options.max_steps, throw=False,
+        adjoint=diffrax.ForwardMode() if options.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint())
     bad = sol.result != diffrax.RESULTS.successful
     return jnp.where(bad, jnp.nan, sol.ys), sol
 
