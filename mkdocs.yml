@@ -111,6 +111,7 @@ nav:
       - Turbine families: notebooks/turbine_families.ipynb
       - Wiebe identification: notebooks/wiebe_identification.ipynb
       - Wastegate actuator: notebooks/wastegate_actuator.ipynb
+      - MVEM boost loop: notebooks/mvem_boost_loop.ipynb
   - Notes:
       - notes/index.md
       - MLS family: notes/compressor_mls.md
@@ -121,6 +122,9 @@ nav:
       - Fit memory: notes/fit_memory.md
       - Engine cycle: notes/engine_cycle.md
       - MVEM / VEP4: notes/mvem_vep4.md
+      - MVEM transients, loop, benchmark: notes/mvem.md
+      - Latency (2026-12-22): notes/2026-12-22-latency.md
+      - Data copy: notes/data_copy.md
       - Wastegate Dahl refit: notes/wastegate_dahl_refit.md
       - Docs build time: notes/docs_build.md
   - Development:
