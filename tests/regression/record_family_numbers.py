@@ -1,0 +1,39 @@
+"""Write ``expected_family_numbers.json``: run ``python tests/regression/record_family_numbers.py``.
+
+Run it only on code whose numbers are the reference (it was first run on main at c4e8ede, before the family
+contract refactor of issue 28); the regression test then asserts every later change keeps them.
+Optional arguments: case names to re-record (the others are kept from the existing file).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE), str(HERE.parent)]  # family_numbers, fit_cache, testpaths
+
+import family_numbers  # noqa: E402
+
+EXPECTED = HERE / "expected_family_numbers.json"
+
+
+def main(argv: list[str]) -> int:
+    cases = argv or family_numbers.case_names()
+    old = json.loads(EXPECTED.read_text()) if EXPECTED.exists() and argv else {}
+    for case in cases:
+        t0 = time.perf_counter()
+        old[case] = family_numbers.numbers(case)
+        print(f"{case}: {time.perf_counter() - t0:.1f} s", flush=True)
+    out = {c: old[c] for c in family_numbers.case_names() if c in old}
+    tmp = EXPECTED.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    tmp.replace(EXPECTED)
+    print(f"wrote {EXPECTED} ({len(out)} cases)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
