@@ -48,3 +48,20 @@ def numbers(case: str) -> dict:
     s = fit.summary()
     return {"family": s["family"], "kind": kind, "direction": s["direction"], "converged": bool(s["converged"]),
             "params": s["params"], "metrics": in_map_metrics(fit, fit_cache.bundled_map(kind))}
+
+
+#: the families of the recorded ``jturbo compare`` run on GT35V (the deterministic grey boxes: every
+#: protocol, the physics sanity checks and the ranking; the data-driven families are guarded above)
+COMPARE_FAMILIES = ("canova", "canova_staged", "jensen_kristensen", "mueller")
+
+
+def compare_numbers() -> dict:
+    """``jturbo.lab.compare`` on GT35V with :data:`COMPARE_FAMILIES`: metrics, sanity rows and ranking."""
+    from jturbo.lab.compare import compare
+
+    c = compare(fit_cache.bundled_map("compressor"), families=list(COMPARE_FAMILIES), curves=False)
+    d = c.to_json_dict()
+    keep = ("family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n", "status")
+    return {"metrics": [{k: r[k] for k in keep} for r in d["metrics"]],
+            "sanity": [{k: r[k] for k in ("family", "check", "value", "passed", "status")} for r in d["sanity"]],
+            "ranking": d["ranking"], "family_options": c.settings["family_options"]}

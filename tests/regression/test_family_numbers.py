@@ -1,7 +1,8 @@
 """Regression guard of issue 28: every registered family keeps its fitted parameters and in-map metrics.
 
-The expected numbers were recorded on the code before the family-contract refactor by
-``python tests/regression/record_family_numbers.py`` (see :mod:`family_numbers` for what is fitted).
+The expected numbers were recorded on the code before the family-contract refactor (c4e8ede) by
+``python tests/regression/record_family_numbers.py`` (and ``... --compare`` for the ``jturbo compare`` run;
+see :mod:`family_numbers` for what is fitted).
 Deterministic fits must agree to 1e-9 relative; the MLP families' multistart (fixed seed) must give the same
 winner, which the same tolerance on their parameters checks.
 """
@@ -70,3 +71,14 @@ def test_the_comparison_detects_a_change():
     bad = []
     _close(ref, {"params": {"flow": [1.0 + 1e-11, -2.5e-3 * (1 + 1e-11)], "eff": None}}, "x", bad)
     assert bad == []
+
+
+@pytest.mark.slow
+def test_compare_numbers_unchanged():
+    """The ``jturbo compare`` metrics, sanity rows and ranking of the grey boxes on GT35V (issue 28:
+    recorded on the old code by ``record_family_numbers.py --compare``)."""
+    expected = json.loads((Path(__file__).resolve().parent / "expected_compare_numbers.json").read_text())
+    got = json.loads(json.dumps(family_numbers.compare_numbers()))
+    bad: list[str] = []
+    _close(expected, got, "compare", bad)
+    assert not bad, f"{len(bad)} numbers changed:\n" + "\n".join(bad[:20])
