@@ -80,17 +80,9 @@ def fit_option_names(fam, kind: str) -> tuple[list[str], list[str]]:
     """``(family options, fit options)`` a :func:`fit` call accepts for family instance ``fam``: the
     family's dataclass fields, and the keyword parameters of its ``fit`` (plus ``physics_weight`` for
     compressor families and, where ``fit`` takes ``**options``, the solver's :data:`SOLVER_OPTIONS`)."""
-    import inspect
-
     fields = [f.name for f in dataclasses.fields(fam)] if dataclasses.is_dataclass(fam) else []
-    sig = inspect.signature(type(fam).fit)  # follows functools.wraps to the family's own fit
-    named, var_kw = [], False
-    for i, (name, prm) in enumerate(sig.parameters.items()):
-        if prm.kind is prm.VAR_KEYWORD:
-            var_kw = True
-        elif i >= 3 and prm.kind in (prm.KEYWORD_ONLY, prm.POSITIONAL_OR_KEYWORD):  # after self, m, direction
-            named.append(name)
-    extra = (["physics_weight"] if kind == "compressor" else []) + (list(SOLVER_OPTIONS) if var_kw else [])
+    named, var_kw = fam.fit_options()  # the contract's (jturbo.family.AbstractFamily.fit_options)
+    extra = (["physics_weight", "penalty"] if kind == "compressor" else []) + (list(SOLVER_OPTIONS) if var_kw else [])
     fit_opts = list(dict.fromkeys(named + extra))
     return fields, [k for k in fit_opts if k not in fields]
 

@@ -1,4 +1,4 @@
-"""Smooth guards that keep the grey-box families bounded and C¹ outside their valid range (spec 02 §2.8).
+"""Smooth guards that keep the compressor and turbine families bounded and C¹ outside their valid range (spec 02 §2.8).
 
 All functions are pure JAX, elementwise, finite for every finite input (no NaN in values or gradients):
 

@@ -52,7 +52,7 @@ def family_rows() -> list[dict]:
 
 def _flow_stage(fam):
     """(the flow-stage function the family's fit calls, the family's option values) or None."""
-    fit = inspect.unwrap(type(fam).fit)
+    fit = inspect.unwrap(type(fam).fit_procedure)
     stage = getattr(type(fam), "fit_flow_stage", None)
     if stage is None or "fit_flow_stage" not in getattr(getattr(fit, "__code__", None), "co_names", ()):
         return None

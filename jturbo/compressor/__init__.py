@@ -3,6 +3,7 @@
 from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
 from jturbo.compressor.registry import family_names, get_family
 from jturbo.compressor.scales import Scales, scales_for
+from jturbo.family import PhysicsPenalty
 
-__all__ = ["AbstractCompressorFamily", "CompressorFit", "FamilyError", "Scales", "family_names",
+__all__ = ["AbstractCompressorFamily", "CompressorFit", "FamilyError", "PhysicsPenalty", "Scales", "family_names",
            "get_family", "scales_for"]

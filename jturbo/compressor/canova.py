@@ -22,7 +22,7 @@ with m the corrected flow [map unit, kg/s], P_corr [W for kg/s], Pi the Model II
 that saturates smoothly just past the line's end (:func:`jturbo.compressor.rational_flow.efficiency_flow`). The joint fit holds c0 = 0 (vanishing at Ma = 0 exactly); the staged fit estimates c0 from the
 source's extra points at Ma = 0 (c0 ~ 0). The efficiency is evaluated as ``W P/(P² + (1e-6 W)²)`` (W/P to a
 relative 1e-12 wherever eta < 1, finite where the power extrapolates through zero) and passed through the
-(0, 1) guard :func:`jturbo.compressor.guards.soft_unit`.
+(0, 1) guard :func:`jturbo.guards.soft_unit`.
 
 Parameters: ``{"flow": {"k1": [k11, k12], "k2": [..], "k3": [..]},
 "eff": {"b1": [c0..c3], "b2": [..], "b3": [..], "P0": [..]}}``; units of b_i: W/(kg/s)^p with
@@ -44,8 +44,8 @@ from jturbo.compressor import _greybox as gb
 from jturbo.compressor import rational_fit as rfit
 from jturbo.compressor import rational_flow as rf
 from jturbo.compressor import scales as sc
-from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
-from jturbo.compressor.guards import soft_unit
+from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit
+from jturbo.guards import soft_unit
 from jturbo.maps import CompressorMap
 
 POWER_KEYS = ("b1", "b2", "b3", "P0")
@@ -176,6 +176,7 @@ class Canova(rfit.RationalFlowFamily, AbstractCompressorFamily):
     name = "canova"
     directions = ("I", "II")
     predicts_efficiency = True
+    relative_cost = 1.8
     description = ("Canova grey box (spec 2.2): Psi = (k1 + k2 Phi)/(k3 - Phi), k_i linear in Ma; "
                    "efficiency from the corrected power cubic in flow, coefficients cubic in Ma; joint fit")
 
@@ -195,7 +196,7 @@ class Canova(rfit.RationalFlowFamily, AbstractCompressorFamily):
     def efficiency(self, params, scales, speed, mass_flow):
         return efficiency(params, scales, speed, mass_flow)
 
-    def fit(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
         direction, max_steps, scales, nominal, flow_fit, lines = self.fit_flow_stage(m, direction, options)
         params = {"flow": flow_fit.params, "eff": zero_power()}
         std = {"flow": flow_fit.std, "eff": _np_tree(zero_power())}
@@ -208,50 +209,6 @@ class Canova(rfit.RationalFlowFamily, AbstractCompressorFamily):
         else:
             notes.append(f"{self.name}: the map has no efficiency data; this fit predicts no efficiency")
         return _finish(self, m, scales, nominal, direction, params, std, results, lines, notes)
-
-
-@dataclass(frozen=True)
-class CanovaStaged(Canova):
-    """Canova grey box fitted with the source's staged procedure (thesis §2.4.2, spec 02 §2.2).
-
-    Flow: (1) each measured speed line is fitted with a 3rd-order polynomial Pi(m) (Figure 2.15;
-    ``smooth="none"`` skips this and uses the points themselves), sampled at ``n_samples`` flows over the
-    line's measured range; (2) k1, k2, k3 of each line by least squares of (2.40) on those samples (relative
-    error of the predicted variable; k3 kept above the line's largest Phi by ``fit_margin``); (3) each k_i
-    regressed linearly on Ma (2.41) by ordinary least squares — k3's regression constrained to keep the
-    pole right of every mapped line and k3 > 0 on [0, Ma_ext] (exact 2-parameter QP by active sets).
-
-    Efficiency: (1) measured corrected power of each point from (2.44); (2) P_corr,0 of each line by
-    linear extrapolation to zero flow of the line's two lowest-flow points (Figure 2.18; ``p0="fit"``
-    instead makes P_corr,0 a fourth free coefficient of the line's cubic); (3) b1, b2, b3 of each line by
-    least squares of the cubic (2.43) through (0, P_corr,0); (4) each of b1, b2, b3, P_corr,0 as a cubic in
-    Ma, fitted by ordinary least squares to the line values plus ``n_extra`` extra "measuring points"
-    (Ma, value) = (0, 0) that force the curve towards zero at Ma = 0 (Figure 2.19; default: as many extra
-    points as speed lines). The intercept c0 this leaves is kept (and reported).
-
-    Lines with too few points for a stage (flow: 3; efficiency: 3, or 4 with ``p0="fit"``) are skipped
-    in that stage and named in the notes.
-    """
-
-    name = "canova_staged"
-    description = ("Canova grey box (spec 2.2) with the source's staged fit: per-line cubic, k_i per line, "
-                   "linear in Ma; power cubic per line with P0 by linear extrapolation, cubic in Ma via extra points")
-
-    smooth: str = "cubic"
-    n_samples: int = 25
-    p0: str = "linear"
-    n_extra: int | None = None
-
-    def __post_init__(self):
-        if self.smooth not in ("cubic", "none"):
-            raise FamilyError(f"canova_staged: smooth='{self.smooth}' (expected 'cubic' or 'none')")
-        if self.p0 not in ("linear", "fit"):
-            raise FamilyError(f"canova_staged: p0='{self.p0}' (expected 'linear' or 'fit')")
-
-    def fit(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
-        from jturbo.compressor import canova_staged
-
-        return canova_staged.fit_staged(self, m, direction, **options)
 
 
 # ---- helpers ---------------------------------------------------------------------------------------------

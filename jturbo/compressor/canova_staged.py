@@ -1,6 +1,6 @@
 """The staged fit of the Canova grey box, as the source describes it (thesis §2.4.2; spec 02 §2.2).
 
-See :class:`jturbo.compressor.canova.CanovaStaged` for the procedure. Stages:
+The family :class:`CanovaStaged` (registered as ``canova_staged``) and its procedure. Stages:
 
 1. per speed line: optional cubic smoothing Pi(m) (Figure 2.15), then k1, k2, k3 of the line by least
    squares of (2.40) (:func:`fit_line_k`; the line's pole kept right of its largest Phi);
@@ -17,6 +17,7 @@ Standard errors are those of the ordinary least-squares regressions of stages 2 
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -27,6 +28,7 @@ from jturbo.compressor import canova as cv
 from jturbo.compressor import rational_flow as rf
 from jturbo.compressor import scales as sc
 from jturbo.compressor.base import CompressorFit, FamilyError
+from jturbo.compressor.canova import Canova
 from jturbo.maps import CompressorMap
 
 MIN_FLOW_POINTS = 3
@@ -273,3 +275,47 @@ def staged_efficiency(family, m: CompressorMap, scales, lines: gb.LineTable):
                  "(Ma, value) = (0, 0); intercepts c0 = " +
                  ", ".join(f"{k} {eff[k][0]:.3g}" for k in cv.POWER_KEYS))
     return eff, eff_std, notes
+
+
+# ---- the family ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CanovaStaged(Canova):
+    """Canova grey box fitted with the source's staged procedure (thesis §2.4.2, spec 02 §2.2).
+
+    Flow: (1) each measured speed line is fitted with a 3rd-order polynomial Pi(m) (Figure 2.15;
+    ``smooth="none"`` skips this and uses the points themselves), sampled at ``n_samples`` flows over the
+    line's measured range; (2) k1, k2, k3 of each line by least squares of (2.40) on those samples (relative
+    error of the predicted variable; k3 kept above the line's largest Phi by ``fit_margin``); (3) each k_i
+    regressed linearly on Ma (2.41) by ordinary least squares — k3's regression constrained to keep the
+    pole right of every mapped line and k3 > 0 on [0, Ma_ext] (exact 2-parameter QP by active sets).
+
+    Efficiency: (1) measured corrected power of each point from (2.44); (2) P_corr,0 of each line by
+    linear extrapolation to zero flow of the line's two lowest-flow points (Figure 2.18; ``p0="fit"``
+    instead makes P_corr,0 a fourth free coefficient of the line's cubic); (3) b1, b2, b3 of each line by
+    least squares of the cubic (2.43) through (0, P_corr,0); (4) each of b1, b2, b3, P_corr,0 as a cubic in
+    Ma, fitted by ordinary least squares to the line values plus ``n_extra`` extra "measuring points"
+    (Ma, value) = (0, 0) that force the curve towards zero at Ma = 0 (Figure 2.19; default: as many extra
+    points as speed lines). The intercept c0 this leaves is kept (and reported).
+
+    Lines with too few points for a stage (flow: 3; efficiency: 3, or 4 with ``p0="fit"``) are skipped
+    in that stage and named in the notes.
+    """
+
+    name = "canova_staged"
+    relative_cost = 1.2
+    description = ("Canova grey box (spec 2.2) with the source's staged fit: per-line cubic, k_i per line, "
+                   "linear in Ma; power cubic per line with P0 by linear extrapolation, cubic in Ma via extra points")
+
+    smooth: str = "cubic"
+    n_samples: int = 25
+    p0: str = "linear"
+    n_extra: int | None = None
+
+    def __post_init__(self):
+        if self.smooth not in ("cubic", "none"):
+            raise FamilyError(f"canova_staged: smooth='{self.smooth}' (expected 'cubic' or 'none')")
+        if self.p0 not in ("linear", "fit"):
+            raise FamilyError(f"canova_staged: p0='{self.p0}' (expected 'linear' or 'fit')")
+
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
+        return fit_staged(self, m, direction, **options)

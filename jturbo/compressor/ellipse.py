@@ -223,6 +223,7 @@ class Ellipse(AbstractCompressorFamily):
     n_curvature: int = N_CURVATURE
 
     name: ClassVar[str] = "ellipse"
+    relative_cost: ClassVar[float] = 3.0
     directions: ClassVar[tuple[str, ...]] = ("II", "I")
     predicts_efficiency: ClassVar[bool] = True
     description: ClassVar[str] = ("speed lines as super-ellipses between a zero-slope line and an affine choke "
@@ -287,7 +288,7 @@ class Ellipse(AbstractCompressorFamily):
                 "curvature": (int(self.n_curvature), min(int(self.n_curvature), cap))}
 
     # ---- fitting --------------------------------------------------------------------------------
-    def fit(self, m: CompressorMap, direction: str = "II", *, max_steps: int = 400, **options) -> CompressorFit:
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", *, max_steps: int = 400, **options) -> CompressorFit:
         """Staged orthogonal-distance fit (module docstring); ``objective="direction"``: fit_joint."""
         direction = self.check_direction(direction)
         fit = _fit_staged(self, m, direction, max_steps=max_steps, **options)

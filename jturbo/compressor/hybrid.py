@@ -35,10 +35,11 @@ from dataclasses import dataclass, field
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
+from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError, PhysicsPenalty
 from jturbo.compressor.canova import Canova
 from jturbo.compressor.memo import fit_once
-from jturbo.compressor.guards import smoothstep5
+from jturbo.family import NO_PENALTY
+from jturbo.guards import smoothstep5
 from jturbo.compressor.mls import MLS, line_spacing
 from jturbo.maps import CompressorMap
 
@@ -69,7 +70,8 @@ class Hybrid(AbstractCompressorFamily):
     name = "hybrid"
     directions = ("II",)
     predicts_efficiency = True
-    native_physics = True
+    flags_extrapolation = True
+    relative_cost = 1.5
     description = ("hybrid (thesis Figure 2.22): Canova grey box at low speed, MLS in the mapped range, "
                    "C2 smoothstep blend over one line spacing below the map")
 
@@ -129,12 +131,16 @@ class Hybrid(AbstractCompressorFamily):
         _, pm = self._members(params)
         return self.mls.extrapolating(pm, scales, speed, mass_flow)
 
-    def fit(self, m: CompressorMap, direction: str = "II", physics_weight=None, **options) -> CompressorFit:
-        self.check_direction(direction)
-        w = 0.0 if physics_weight is None else float(physics_weight)
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
+        """Both members by their own plain fits (no penalty), blended."""
+        return self.fit_map(m, direction, NO_PENALTY, **options)
+
+    def fit_map(self, m: CompressorMap, direction: str, penalty: PhysicsPenalty, **options) -> CompressorFit:
+        """Each member fitted with ``penalty`` (the MLS member by its penalised trend refit, the Canova
+        member by the generic polish), then blended."""
         # inside a comparison the lab has usually fitted these very members on this very map already
-        fc = fit_once(self.canova, m, "II", physics_weight=w, **options)
-        fm = fit_once(self.mls, m, "II", physics_weight=w, **options)
+        fc = fit_once(self.canova, m, "II", penalty=penalty, **options)
+        fm = fit_once(self.mls, m, "II", penalty=penalty, **options)
         params = {"flow": {"canova": fc.params["flow"], "mls": fm.params["flow"],
                            "band": speed_band(m, self.band)},
                   "eff": {"canova": fc.params["eff"], "mls": fm.params["eff"]}}

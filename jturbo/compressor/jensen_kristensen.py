@@ -23,7 +23,7 @@ and extrapolated Mach range [0, Ma_ext] by a transform, ``gamma_min < gamma_i < 
 ``gamma_max = (1 - 2 DEN_FLOOR)/Ma_ext`` (a_i3 >= 1.04 Ma_ext when positive) and
 ``gamma_min = -NEG_POLE_FACTOR/Ma_ext`` (a_i3 <= -Ma_ext/4 when negative). In prediction the denominator is
 floored smoothly at ``DEN_FLOOR`` (identity on the whole range [0, Ma_ext]) and the efficiency passes
-through the (0, 1) guard :func:`jturbo.compressor.guards.soft_unit`. Beyond the valid flow range of a
+through the (0, 1) guard :func:`jturbo.guards.soft_unit`. Beyond the valid flow range of a
 line the efficiency is evaluated at a flow that saturates smoothly just past the line's end
 (:func:`jturbo.compressor.rational_flow.efficiency_flow`), so it stays bounded and C² there as well.
 :func:`moraal_coefficients` converts to (a_i1, a_i2, a_i3).
@@ -48,7 +48,7 @@ from jturbo.compressor import rational_fit as rfit
 from jturbo.compressor import rational_flow as rf
 from jturbo.compressor import scales as sc
 from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit
-from jturbo.compressor.guards import soft_floor, soft_unit
+from jturbo.guards import soft_floor, soft_unit
 from jturbo.maps import CompressorMap
 
 EFF_KEYS = ("a1", "a2", "a3")
@@ -149,7 +149,7 @@ class JensenKristensen(rfit.RationalFlowFamily, AbstractCompressorFamily):
     def efficiency(self, params, scales, speed, mass_flow):
         return efficiency(params, scales, speed, mass_flow)
 
-    def fit(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
         direction, max_steps, scales, nominal, flow_fit, lines = self.fit_flow_stage(m, direction, options)
         ctx = eff_context(lines, self.mach_extrap)
         params = {"flow": flow_fit.params, "eff": {k: np.zeros(3) for k in EFF_KEYS}}

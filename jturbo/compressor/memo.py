@@ -8,9 +8,9 @@ arguments:
 
 * an equal family (``==``: same class, same options; an unhashable family is always fitted afresh),
 * a map with identical content (SHA-256 of its pickled form: every array value and the metadata),
-* the same direction, and the same options, with ``physics_weight`` resolved the way the family resolves
-  it (absent/``None`` = the family's own ``physics_weight`` for families with native physics, 0 for the
-  others; see :func:`jturbo.compressor.base._physics_dispatch`).
+* the same direction, and the same options, with the physics penalty (``penalty=`` or ``physics_weight=``)
+  resolved the way the family resolves it (:meth:`jturbo.family.AbstractFamily.resolve_penalty`: none
+  given = the family's :meth:`~jturbo.family.AbstractFamily.default_penalty`).
 
 The fits are deterministic, so the reused fit is the one a fresh fit would give; callers receive a
 shallow copy with its own ``notes`` list. Outside a scope :func:`fit_once` simply fits. Scopes nest (the
@@ -52,22 +52,19 @@ def map_fingerprint(m) -> bytes:
     return hashlib.sha256(pickle.dumps(m, protocol=pickle.HIGHEST_PROTOCOL)).digest()
 
 
-def _physics_weight(family, options: dict):
-    w = options.get("physics_weight")
-    if w is None:
-        w = getattr(family, "physics_weight", 0.0) if getattr(family, "native_physics", False) else 0.0
-    return float(w)
+PENALTY_OPTIONS = ("penalty", "physics_weight")
 
 
 def _key(family, m, direction: str, options: dict):
+    penalty = family.resolve_penalty(options.get("penalty"), options.get("physics_weight"))
     try:
         hash(family)
-        rest = tuple(sorted((k, v) for k, v in options.items() if k != "physics_weight"))
+        rest = tuple(sorted((k, v) for k, v in options.items() if k not in PENALTY_OPTIONS))
         hash(rest)
         fingerprint = map_fingerprint(m)
     except (TypeError, pickle.PicklingError, AttributeError):
         return None
-    return (type(family), family, fingerprint, direction, _physics_weight(family, options), rest)
+    return (type(family), family, fingerprint, direction, penalty.weight, rest)
 
 
 def _copy(fit):

@@ -13,7 +13,7 @@ two outputs from ONE network. The pressure-ratio output is normalised by the cen
     h   = h_ref (N / N_ref)^2 y_0,  h_ref = Pi_ref^((gamma-1)/gamma) - 1     (Pi_ref: largest mapped Pi)
     Pi  = P(1 + h)^(gamma / (gamma - 1))            (gamma = 1.4; P(b) = b above HEAD_FLOOR = 1e-3 and
                                                       1e-3 exp((b - 1e-3)/1e-3) below: positive and C¹)
-    eta = e + (1 - 2 e) soft_unit(y_1)             (soft_unit: a smooth map onto (0, 1), jturbo.compressor.guards;
+    eta = e + (1 - 2 e) soft_unit(y_1)             (soft_unit: a smooth map onto (0, 1), jturbo.guards;
                                                       e = EFF_FLOOR = 1e-9 keeps eta strictly inside (0, 1)
                                                       where soft_unit underflows to 0 far outside the map)
 
@@ -106,17 +106,38 @@ A network has no meaningful parameter covariance (hidden-unit symmetries): stand
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
-from typing import ClassVar
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, ClassVar, Mapping
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.compressor import physics
-from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
-from jturbo.compressor.guards import soft_unit
+from jturbo.compressor import mlp_lm, mlp_polish, mlp_search, physics
+from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError, PhysicsPenalty
+from jturbo.guards import soft_unit
+from jturbo.compressor.mlp_network import (  # noqa: F401  (the network, re-exported)
+    EFF_FLOOR,
+    GAMMA,
+    HEAD_FLOOR,
+    MLP_BUCKETS,
+    _act,
+    _padded,
+    _positive,
+    _u2,
+    eta_of,
+    line_end,
+    n_coefficients,
+    network,
+    pr_and_eff,
+)
+from jturbo.compressor.registry import get_family
 from jturbo.compressor.scales import Scales, scales_for
+from jturbo.family import NO_PENALTY
+from jturbo.io import read_map
 from jturbo.maps import CompressorMap
 
 ACTIVATIONS = ("tanh", "sigmoid")
@@ -129,8 +150,6 @@ FINAL_STEPS = 3000
 #: the MLP's virtual grid (denser than the default: only the few polished starts evaluate it)
 MLP_GRID_SPEEDS = 80
 MLP_GRID_FLOWS = 24
-#: point-count buckets of the padded data (masked by zero weights)
-MLP_BUCKETS = (64, 128, 256, 512, 1024, 4096, 16384, 65536)
 #: success criterion of one start (module docstring)
 SUCCESS_PR_RMS = 0.005
 SUCCESS_EFF_RMS = 0.015
@@ -149,60 +168,9 @@ WEIGHT_FACTORS = tuple(float(2.0 ** (k / 4)) for k in range(-8, 5))
 #: fraction of the starts that continues into stages 2 and 3
 HALVING_STEP_FRACTIONS = (1 / 8, 1 / 4, 5 / 8)
 HALVING_KEEP = (1 / 4, 1 / 16)
-#: efficiency floor of the output map (module docstring)
-EFF_FLOOR = 1e-9
-#: heat-capacity ratio of the head normalisation (air) and the floor of 1 + head (module docstring)
-GAMMA = 1.4
-HEAD_FLOOR = 1e-3
-
-
 def halving_steps(max_steps: int) -> tuple[int, ...]:
     """Steps of the batch stages: ``max_steps`` split by ``HALVING_STEP_FRACTIONS`` (each >= 1)."""
     return tuple(max(1, int(round(f * int(max_steps)))) for f in HALVING_STEP_FRACTIONS)
-
-
-def _act(name):
-    return jnp.tanh if name == "tanh" else jax.nn.sigmoid
-
-
-def network(net: dict, u, activation: str = "tanh"):
-    """Raw outputs y (ny,) of the one-hidden-layer network, spec (M39)."""
-    return _act(activation)(u @ net["W1"] + net["b1"]) @ net["W2"] + net["b2"]
-
-
-def n_coefficients(hidden: int, n_out: int, n_in: int = 2) -> int:
-    """(nu + ny + 1) nn + ny, spec (M39)."""
-    return (n_in + n_out + 1) * int(hidden) + n_out
-
-
-def _u2(ref, speed, x, x_ref):
-    return jnp.stack([2.0 * speed / ref[0] - 1.0, 2.0 * x / x_ref - 1.0])
-
-
-# ---- Model II kernels -----------------------------------------------------------------------------
-def _positive(b, t=HEAD_FLOOR):
-    """``b`` for b > t, else ``t exp((b - t) / t)``: positive, C¹ (value t and slope 1 at the joint)."""
-    return jnp.where(b > t, b, t * jnp.exp((jnp.minimum(b, t) - t) / t))
-
-
-def line_end(flow: dict, speed):
-    """The affine line end ``c0 + c1 N`` stored with the parameters [map flow unit]."""
-    c = flow["line_end"]
-    return c[0] + c[1] * speed
-
-
-def pr_and_eff(flow: dict, speed, mass_flow, activation: str):
-    """(pressure ratio, raw efficiency output y_1) of the Model II network at one point (module docstring)."""
-    ref = flow["ref"]
-    y = network(flow, _u2(ref, speed, mass_flow, line_end(flow, speed)), activation)
-    e = (GAMMA - 1.0) / GAMMA
-    head = (ref[2] ** e - 1.0) * (speed / ref[0]) ** 2 * y[0]
-    return _positive(1.0 + head) ** (1.0 / e), y[1]
-
-
-def eta_of(y):
-    """Efficiency from the raw output: ``EFF_FLOOR + (1 - 2 EFF_FLOOR) soft_unit(y)``, in (0, 1) for every y."""
-    return EFF_FLOOR + (1.0 - 2.0 * EFF_FLOOR) * soft_unit(y)
 
 
 def _data_residual_ii(flow, data, activation):
@@ -256,10 +224,8 @@ def residual_ii_physics_sigmoid(flow, data):
 
 
 def _polish_residual_ii(flow, data, activation):
-    from jturbo.compressor.mlp_polish import pressure_ratio
-
     return jnp.concatenate([_data_residual_ii(flow, data, activation),
-                            data["weight"] * _penalties_ii(flow, data["grid"], activation, pressure_ratio)])
+                            data["weight"] * _penalties_ii(flow, data["grid"], activation, mlp_polish.pressure_ratio)])
 
 
 def residual_ii_polish_tanh(flow, data):
@@ -367,23 +333,6 @@ def glorot(rng, d: int, hidden: int, n_out: int) -> dict:
             "W2": rng.uniform(-l2, l2, (hidden, n_out)), "b2": np.zeros(n_out)}
 
 
-def _padded(m: CompressorMap, efficiency_weight: float = 1.0) -> dict:
-    from jturbo.fitting import bucket_size
-
-    n = m.n_points
-    size = bucket_size(n, MLP_BUCKETS)
-    mask = np.concatenate([np.ones(n), np.zeros(size - n)])
-
-    def pad(a):
-        a = np.asarray(a, float)
-        return np.concatenate([a, np.repeat(a[-1:], size - n)])
-
-    eff = np.asarray(m.efficiency, float) if m.efficiency is not None else np.zeros(n)
-    w_eff = (eff > 0).astype(float) if m.efficiency is not None else np.zeros(n)
-    return {"speed": pad(m.speed), "mass_flow": pad(m.mass_flow), "pressure_ratio": pad(m.pressure_ratio),
-            "efficiency": pad(eff), "w": mask, "w_eff": float(efficiency_weight) * pad(w_eff) * mask}
-
-
 @dataclass
 class MLPFit(CompressorFit):
     """A :class:`CompressorFit` that also keeps the multistart statistics (:func:`multistart_statistics`)."""
@@ -419,7 +368,7 @@ class CompressorMLP(AbstractCompressorFamily):
     name: ClassVar[str] = "mlp"
     directions: ClassVar[tuple[str, ...]] = ("II",)
     predicts_efficiency: ClassVar[bool] = True
-    native_physics: ClassVar[bool] = True
+    relative_cost: ClassVar[float] = 6.0
     n_outputs: ClassVar[int] = 2
     description: ClassVar[str] = ("MLP (Moraal M38-M39): (speed, flow) -> (pressure ratio, efficiency) in one "
                                   "tanh network, multistart of 384 starts over 13 efficiency weights in one "
@@ -511,12 +460,10 @@ class CompressorMLP(AbstractCompressorFamily):
 
     def _theta_bounds(self, p0: dict) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`start_bounds` of the coefficients as flat vectors (:mod:`jturbo.compressor.mlp_lm` layout)."""
-        from jturbo.compressor.mlp_lm import join
-
         net = p0["flow"]
 
         def flat(b):
-            return join({k: np.broadcast_to(np.asarray(b[k], float), np.shape(net[k]))
+            return mlp_lm.join({k: np.broadcast_to(np.asarray(b[k], float), np.shape(net[k]))
                          for k in ("W1", "W2", "b1", "b2")})
 
         lo, hi = self.start_bounds(p0)
@@ -524,8 +471,6 @@ class CompressorMLP(AbstractCompressorFamily):
 
     def _search(self, m, direction, p0, free, n_starts, max_steps, rtol, eff_w, spread):
         """The halving multistart (module docstring). Returns (winner FitResult, winner's weight, statistics)."""
-        from jturbo.compressor import mlp_lm, mlp_search
-
         flow0 = p0["flow"]
         lo, hi = self._theta_bounds(p0)
         X0 = mlp_search.make_starts(mlp_lm.join(flow0), lo, hi, n_starts, int(self.seed))
@@ -578,15 +523,21 @@ class CompressorMLP(AbstractCompressorFamily):
         return batch[k], info
 
     # ---- fit ------------------------------------------------------------------------------------
-    def fit(self, m: CompressorMap, direction: str = "II", *, physics_weight: float | None = None,
-            max_steps: int | None = None, n_starts: int | None = None, **lsq) -> MLPFit:
-        """Multistart fit (module docstring); options override the family's fields for this fit."""
+    def default_penalty(self) -> PhysicsPenalty:
+        """The family's own ``physics_weight`` option."""
+        return PhysicsPenalty(self.physics_weight)
+
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", **options) -> MLPFit:
+        """The plain multistart fit (no penalty)."""
+        return self.fit_map(m, direction, NO_PENALTY, **options)
+
+    def fit_map(self, m: CompressorMap, direction: str, penalty: PhysicsPenalty, *,
+                max_steps: int | None = None, n_starts: int | None = None, **lsq) -> MLPFit:
+        """Multistart fit (module docstring), ``penalty`` built into it; options override the family's
+        fields for this fit."""
         from jturbo.fitting import least_squares, multistart
 
-        direction = self.check_direction(direction)
-        weight = float(self.physics_weight if physics_weight is None else physics_weight)
-        if not (np.isfinite(weight) and weight >= 0.0):
-            raise FamilyError(f"{self.name}: physics_weight must be a finite number >= 0, got {physics_weight!r}")
+        weight = penalty.weight
         n_starts = int(self.n_starts if n_starts is None else n_starts)
         if n_starts < 1:
             raise FamilyError(f"{self.name}: n_starts must be >= 1, got {n_starts!r}")
@@ -680,6 +631,12 @@ class CompressorMLPModel1(CompressorMLP):
 
     name: ClassVar[str] = "mlp_model1"
     directions: ClassVar[tuple[str, ...]] = ("I",)
+    default_direction: ClassVar[str] = "I"
+    relative_cost: ClassVar[float] = 1.5
+    #: the lab fits every family 11 times (in_map, the drop protocols and one fit per left-out line), so it
+    #: runs 64 multistart starts per fit instead of the default 384 (~7 % of the starts reach the best
+    #: basin on GT35V: 64 starts miss it with probability ~1 %)
+    lab_options: ClassVar[Mapping[str, Any]] = MappingProxyType({"n_starts": 64})
     predicts_efficiency: ClassVar[bool] = False
     n_outputs: ClassVar[int] = 1
     description: ClassVar[str] = ("MLP (Moraal M38-M39) Model I: (speed, pressure ratio) -> flow, multistart, "
@@ -701,8 +658,6 @@ class CompressorMLPModel1(CompressorMLP):
     def _grid(self, m):
         return model1_grid(m)
 
-    def fit(self, m: CompressorMap, direction: str = "I", **options) -> MLPFit:
-        return CompressorMLP.fit(self, m, direction, **options)
 
 
 def _distinct_best(costs, k: int) -> list[int]:
@@ -833,6 +788,7 @@ def multistart_statistics(fit_or_map, family: str = "mlp", **options) -> dict:
         return fit_or_map.multistart
     if isinstance(fit_or_map, CompressorFit):
         raise FamilyError(f"multistart statistics: the '{fit_or_map.family.name}' fit is not an MLP multistart fit")
-    from jturbo.api import fit as api_fit
-
-    return api_fit(fit_or_map, family=family, **options).multistart
+    m = read_map(fit_or_map) if isinstance(fit_or_map, (str, Path)) else fit_or_map
+    fields = {f.name for f in dataclasses.fields(CompressorMLP)}
+    fam = get_family(family, **{k: v for k, v in options.items() if k in fields})
+    return fam.fit(m, **{k: v for k, v in options.items() if k not in fields}).multistart

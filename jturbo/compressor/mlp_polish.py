@@ -21,19 +21,17 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from jturbo.compressor.mlp_lm import activation_and_slope
+from jturbo.compressor.mlp_network import GAMMA, _positive, pr_and_eff
+
 
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
 def _pr(activation, net, ref, line_end, speed, mass_flow):
-    from jturbo.compressor.mlp import pr_and_eff
-
     return pr_and_eff(dict(net, ref=ref, line_end=line_end), speed, mass_flow, activation)[0]
 
 
 @_pr.defjvp
 def _pr_jvp(activation, primals, tangents):
-    from jturbo.compressor.mlp import GAMMA, _positive
-    from jturbo.compressor.mlp_lm import activation_and_slope
-
     net, ref, line_end, s, q = primals
     dnet = tangents[0]
     e = (GAMMA - 1.0) / GAMMA

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jturbo.compressor import mlp_lm
+from jturbo.compressor.mlp_network import GAMMA, _padded, _positive, eta_of
 from jturbo.fitting import termination as T
 from jturbo.fitting.problem import build_param_space
 from jturbo.fitting.result import FitResult
@@ -31,8 +32,6 @@ from jturbo.fitting.result import FitResult
 # ---- output maps (elementwise, one lane; aux as built by point_data) -------------------------------
 def out_ii(Y, aux):
     """Model II residuals per point: relative pressure-ratio error and weighted efficiency error."""
-    from jturbo.compressor.mlp import GAMMA, _positive, eta_of
-
     e = (GAMMA - 1.0) / GAMMA
     pr = _positive(1.0 + aux["c"] * Y[:, 0]) ** (1.0 / e)
     r0 = (pr / aux["pr"] - 1.0) * aux["w"]
@@ -59,8 +58,6 @@ def score_i(r, aux):
 
 def point_data(m, direction: str, params: dict, tolerances: dict) -> tuple[np.ndarray, dict]:
     """(U (P, 2) network inputs of the padded points, aux) for the kernels (points padded like ``_padded``)."""
-    from jturbo.compressor.mlp import GAMMA, _padded
-
     d = _padded(m, 1.0)
     ref, c = np.asarray(params["ref"], float), np.asarray(params["line_end"], float)
     s = d["speed"]

@@ -232,8 +232,8 @@ import numpy as np
 
 from jturbo.compressor import mls_kernel as K
 from jturbo.compressor import mls_trend as T
-from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError
-from jturbo.compressor.guards import soft_unit
+from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError, PhysicsPenalty
+from jturbo.guards import soft_unit
 from jturbo.compressor.scales import Scales, scales_for
 from jturbo.maps import CompressorMap
 
@@ -455,8 +455,8 @@ class MLS(AbstractCompressorFamily):
     name = "mls"
     directions = ("II",)
     predicts_efficiency = True
-    #: ``physics_weight`` is handled by :func:`fit_mls` (a penalised refit of the trend), not the generic polish
-    native_physics = True
+    flags_extrapolation = True
+    relative_cost = 4.5
     description = ("moving least squares (spec 2.1) in conformal coordinates (2.35)-(2.36) on the residual "
                    "of a Canova trend (similarity trend above the map); radii by leave-one-speed-line-out error")
 
@@ -525,10 +525,18 @@ class MLS(AbstractCompressorFamily):
         q_hi = jnp.interp(speed, s, hi) + tol
         return (speed < s[0]) | (speed > s[-1]) | (mass_flow < q_lo) | (mass_flow > q_hi)
 
-    def fit(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
-        self.check_direction(direction)
+    def default_penalty(self) -> PhysicsPenalty:
+        """The family's own ``physics_weight`` option."""
+        return PhysicsPenalty(self.physics_weight)
+
+    def fit_map(self, m: CompressorMap, direction: str, penalty: PhysicsPenalty, **options) -> CompressorFit:
+        """:func:`fit_mls`: ``penalty`` is applied by its penalised refit of the trend, not the generic polish."""
         return fit_mls(self, m, max_steps=int(options.pop("max_steps", self.max_steps)),
-                       physics_weight=float(options.pop("physics_weight", self.physics_weight)))
+                       physics_weight=penalty.weight)
+
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
+        """The plain fit (no penalty) of :func:`fit_mls`."""
+        return fit_mls(self, m, max_steps=int(options.pop("max_steps", self.max_steps)), physics_weight=0.0)
 
 
 # ---- set-up and fit (numpy, once per fit) ---------------------------------------------------------------
@@ -805,7 +813,7 @@ def _vm_diagnostics(family):
 def extrapolating(fit: CompressorFit, speed, mass_flow) -> np.ndarray:
     """Boolean array: True where ``(speed, mass_flow)`` lies outside the data hull of an MLS fit."""
     fam = fit.family
-    if not callable(getattr(fam, "extrapolating", None)):
+    if not fam.flags_extrapolation:
         raise FamilyError(f"family '{fam.name}' does not report extrapolation")
     s, q = np.broadcast_arrays(np.asarray(speed, float), np.asarray(mass_flow, float))
     out = _vm_extrapolating(fam)(fit.params, fit.scales, jnp.asarray(s.ravel()), jnp.asarray(q.ravel()))

@@ -68,7 +68,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jturbo.arrays import array_namespace
-from jturbo.compressor.guards import smoothstep5, soft_cap, soft_floor
+from jturbo.guards import smoothstep5, soft_cap, soft_floor
 
 WEIGHTS = ("wendland", "gauss")
 BASES = {"linear": 3, "quadratic": 6}

@@ -56,7 +56,7 @@ evaluated as ``Psi_T U² = c0 U² + c1 (Phi U) U + c2 (Phi U)²`` where ``Phi U`
 (spec §2.8 item 1) for any coefficients. With c_2 < 0 each speed line is a concave parabola in head
 (non-increasing right of its top, item 2), and at a fixed flow the head U² Psi_T rises with speed where
 2 c_0 + c_1 Phi > 0 (no crossing, item 4). The base of the power is floored smoothly
-(:func:`jturbo.compressor.guards.soft_floor`, floor 0.1, width 0.1: identity for Pi_T >= 0.0036) so that
+(:func:`jturbo.guards.soft_floor`, floor 0.1, width 0.1: identity for Pi_T >= 0.0036) so that
 the trend is finite far beyond the choke. Units: c_j dimensionless (Psi, Phi dimensionless).
 ``kind="none"``: Pi_T = 1 (then the MLS approximates Pi - 1 itself, i.e. plain (2.34), and tends to
 Pi = 1 where there is no data).
@@ -84,7 +84,7 @@ import numpy as np
 
 from jturbo.compressor import rational_flow as rf
 from jturbo.compressor import scales as sc
-from jturbo.compressor.guards import smoothstep5, soft_cap, soft_floor
+from jturbo.guards import smoothstep5, soft_cap, soft_floor
 
 TRENDS = ("canova_similarity", "similarity", "affinity", "canova", "mlp", "none")
 #: (flow degree + 1, relative-speed degree + 1) of the similarity head polynomial

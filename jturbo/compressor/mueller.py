@@ -40,7 +40,7 @@ Efficiency (our choice, not Mueller's: the sources give none): a peak island per
     eta = eta_pk(Ma) - d(Ma) (Phi - Phi_pk(Ma))²,   eta_pk = sigmoid(e0 + e1 Ma + e2 Ma²),
     d = exp(d0 + d1 Ma + d2 Ma²),   Phi_pk = q0 + q1 Ma
 
-guarded into (0, 1) by :func:`jturbo.compressor.guards.soft_unit`; it falls smoothly away from the peak
+guarded into (0, 1) by :func:`jturbo.guards.soft_unit`; it falls smoothly away from the peak
 on every line (spec 02 §2.8 item 5).
 
 Parameters: ``{"flow": {"w": [w1, w2] (flow unit), "h": [h0, h1, h2], "c": [c0, c1, c2]},
@@ -60,7 +60,7 @@ from jturbo.compressor import _greybox as gb
 from jturbo.compressor import rational_flow as rf
 from jturbo.compressor import scales as sc
 from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError, normalise_direction
-from jturbo.compressor.guards import soft_floor, soft_unit
+from jturbo.guards import soft_floor, soft_unit
 from jturbo.maps import CompressorMap
 
 NOT_INVERTIBLE = (
@@ -286,7 +286,7 @@ class Mueller(AbstractCompressorFamily):
             raise FamilyError(NOT_INVERTIBLE)
         return super().check_direction(direction)
 
-    def fit(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
+    def fit_procedure(self, m: CompressorMap, direction: str = "II", **options) -> CompressorFit:
         direction = self.check_direction(direction)
         max_steps = int(options.pop("max_steps", self.max_steps))
         scales, nominal = sc.scales_for(m)

@@ -85,7 +85,8 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from jturbo.compressor._fitutil import bucket, pad_points, point_mask
-from jturbo.compressor.base import CompressorFit, FamilyError, efficiency_residual, flow_residual, normalise_direction
+from jturbo.compressor.fitted import CompressorFit, efficiency_residual, flow_residual
+from jturbo.family import FamilyError, normalise_direction
 from jturbo.maps import CompressorMap
 
 #: default grid size: speeds (besides the near-standstill one) and flows per line

@@ -15,7 +15,7 @@ Parameters (physical, the spec's): ``{"k1": [k11, k12], "k2": [k21, k22], "k3": 
 Guards (never cross the pole; bounded and C² everywhere, spec 02 §2.2 and §2.8 item 6):
 
 - Model II: the flow coefficient is passed through ``soft_cap(Phi, k3 - POLE_MARGIN |k3|, POLE_WINDOW |k3|)``
-  (:mod:`jturbo.compressor.guards`): exactly (2.40) for ``Phi <= k3 (1 - POLE_MARGIN - POLE_WINDOW)``,
+  (:mod:`jturbo.guards`): exactly (2.40) for ``Phi <= k3 (1 - POLE_MARGIN - POLE_WINDOW)``,
   beyond it the flow used by (2.40) saturates smoothly just left of the pole, so the pressure ratio
   levels off instead of diverging. The term ``1 + Psi U²/(2 cp T_ref)`` is floored smoothly at
   ``PR_FLOOR**((k-1)/k)`` (so ``Pi >= PR_FLOOR``, never NaN) — this only acts far right of the
@@ -48,7 +48,7 @@ from jax.scipy.special import logsumexp
 
 from jturbo.arrays import array_namespace
 from jturbo.compressor import scales as sc
-from jturbo.compressor.guards import soft_cap, soft_floor
+from jturbo.guards import soft_cap, soft_floor
 
 #: relative distance of the pole guard's saturation level from the pole (Phi_cap = k3 (1 - margin))
 POLE_MARGIN = 0.005
@@ -156,7 +156,7 @@ EFF_FLOW_WINDOW = 0.05
 def efficiency_flow(flow: dict, scales, speed, mass_flow):
     """The flow at which the efficiency models are evaluated: ``mass_flow`` on the whole valid range
     [0, hi] (:func:`flow_limits`), smoothly saturating at ``hi (1 + EFF_FLOW_WINDOW)`` beyond it
-    (:func:`jturbo.compressor.guards.soft_cap` starting at hi). Beyond the zero-head flow the pressure
+    (:func:`jturbo.guards.soft_cap` starting at hi). Beyond the zero-head flow the pressure
     ratio is below 1 and the efficiency definitions lose their meaning; the guard keeps efficiency bounded
     and C² there (spec 02 §2.8 items 5, 6) instead of following the power polynomial to a sign change."""
     _, hi = flow_limits(flow, scales, speed)

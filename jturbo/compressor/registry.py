@@ -1,17 +1,16 @@
 """Compressor family registry: name -> family class (``module:Class``, imported on first use).
 
-Adding a family is one module plus one line here.
+Adding a family is one module plus one line here (:class:`jturbo.family.Registry`).
 """
 
 from __future__ import annotations
 
-import importlib
+from jturbo.compressor.base import AbstractCompressorFamily, FamilyError  # noqa: F401  (re-exported)
+from jturbo.family import Registry
 
-from jturbo.compressor.base import AbstractCompressorFamily, FamilyError
-
-_FAMILIES: dict[str, str] = {
+REGISTRY = Registry("compressor", AbstractCompressorFamily, {
     "canova": "jturbo.compressor.canova:Canova",
-    "canova_staged": "jturbo.compressor.canova:CanovaStaged",
+    "canova_staged": "jturbo.compressor.canova_staged:CanovaStaged",
     "jensen_kristensen": "jturbo.compressor.jensen_kristensen:JensenKristensen",
     "mueller": "jturbo.compressor.mueller:Mueller",
     "zslm": "jturbo.compressor.zslm:ZSLM",
@@ -20,20 +19,8 @@ _FAMILIES: dict[str, str] = {
     "mlp_model1": "jturbo.compressor.mlp:CompressorMLPModel1",
     "mls": "jturbo.compressor.mls:MLS",
     "hybrid": "jturbo.compressor.hybrid:Hybrid",
-}
+})
 
-
-def family_names() -> list[str]:
-    return list(_FAMILIES)
-
-
-def get_family(name: str | AbstractCompressorFamily, **options) -> AbstractCompressorFamily:
-    """The family registered as ``name`` (options are the family's dataclass fields)."""
-    if isinstance(name, AbstractCompressorFamily):
-        return name
-    try:
-        target = _FAMILIES[name]
-    except KeyError:
-        raise FamilyError(f"unknown compressor family '{name}'; known: {', '.join(_FAMILIES)}") from None
-    module, cls = target.split(":")
-    return getattr(importlib.import_module(module), cls)(**options)
+family_names = REGISTRY.family_names
+family_class = REGISTRY.family_class
+get_family = REGISTRY.get_family

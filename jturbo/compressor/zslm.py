@@ -131,6 +131,8 @@ class ZSLM(AbstractCompressorFamily):
     eta_floor: float = euler_work.DEFAULT_FLOOR
 
     name: ClassVar[str] = "zslm"
+    default_direction: ClassVar[str] = "I"
+    relative_cost: ClassVar[float] = 1.5
     directions: ClassVar[tuple[str, ...]] = ("I", "II")
     predicts_efficiency: ClassVar[bool] = True
     description: ClassVar[str] = ("Zero Slope Line Method (Moraal M34-M37): exponential speed lines right of a "
@@ -204,7 +206,7 @@ class ZSLM(AbstractCompressorFamily):
                 "rate": jnp.array([np.log(alpha0), 0.0])}
         return {"flow": flow, "eff": euler_work.init_params(m, scales)}
 
-    def fit(self, m: CompressorMap, direction: str = "I", *, max_steps: int = 400, **lsq_options) -> CompressorFit:
+    def fit_procedure(self, m: CompressorMap, direction: str = "I", *, max_steps: int = 400, **lsq_options) -> CompressorFit:
         """Least squares of the relative error of the direction's output, then the efficiency."""
         from jturbo.fitting import least_squares
 

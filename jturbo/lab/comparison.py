@@ -1,61 +1,11 @@
-"""Compare model families on one map under the lab's protocols (spec 08): the lab's main job.
+"""The one-process engine of :func:`jturbo.lab.compare.compare` (spec 08): the comparison's data types,
+how the families are resolved, fitted and judged, the sanity rows and the ranking.
 
-::
-
-    from jturbo.lab import compare
-    c = compare(m, families="all", protocols="all")
-    c.metrics      # tidy DataFrame: family, protocol, output, mean_pct, std_pct, rms_pct, max_pct, n, status, ...
-    c.sanity       # family, check, value, passed, message
-    c.ranking()    # one row per family, best first
-    c.fit("canova", "drop_lowest")   # the fitted model of one protocol (fold)
-
-How a comparison runs. The map's :mod:`~jturbo.lab.protocols` plans say which points each fit sees.
-For every family, the fits of all point protocols (``in_map``, ``drop_*`` and every ``loso`` fold) are
-run together — as one vmapped batch (:mod:`jturbo.lab.batched`) when the family's fit allows it, else
-one ``family.fit(m.select(fit_mask))`` after the other; ``physics`` reuses the ``in_map`` fit (both fit
-all points). Every fit is given only its fitted points, as a map of its own. A training set equal to
-one fitted before in the same comparison (``drop_lowest`` is the ``loso`` fold of the lowest line,
-``drop_highest`` that of the top line) is fitted once and its fit reused, as are the member fits of a
-family that fits other compared families inside its own (``hybrid``: Canova and MLS), see
-:mod:`jturbo.compressor.memo`; the run's ``mode`` says how many. Predictions of each fit on
-every map point give the pointwise errors (:mod:`jturbo.lab.judge`); each protocol is judged on its
-judged points only (``loso``: every point once, by the fold that left its line out).
-
-Direction. ``direction="auto"`` fits each family in Model II when it has it (else Model I); a family
-with both directions is also judged on the other output through its inverse (e.g. Canova's closed-form
-Model I). ``"I"``/``"II"`` force one; families without it are "not applicable".
-
-Failures are data, never a crash: a family that cannot be built or fitted (also one whose fit would not
-fit in this machine's memory: :func:`jturbo.resources.check_fit_memory`), a fit that raises, or a
-prediction that is NaN/inf on a judged point gives rows with ``status == "failed"`` and the reason in
-``message`` (also collected in :attr:`Comparison.failures`); a NaN/inf anywhere on the physics grid fails
-the sanity check ``grid_finite``. A protocol the map is too small for gives ``status ==
-"not_applicable"`` rows with the reason, as does an output the family has no model for.
-
-Degenerate results. A prediction that is not a usable extrapolation — out of physical bounds, at a
-singularity (pole) of the model inside the judged range, a Model I line that folds back, or an RMS error
-above :data:`jturbo.lab.judge.DEGENERATE_RMS_PCT` (100 %) — gives rows with ``status == "degenerate"``
-and the reasons in ``message`` (the checks and their thresholds: :mod:`jturbo.lab.judge`, "degeneracy");
-its numbers stay in the table. A physics-grid check that fails because the prediction leaves physical
-bounds or folds (:data:`jturbo.lab.sanity.DEGENERACY_CHECKS`) has sanity status ``degenerate``
-(:func:`sanity_status`). Degenerate results are never ``ok`` in the tables, the ranking, the report or
-the JSON.
-
-Sanity scores. The numeric checks of spec 08 §8.3 come from :mod:`jturbo.lab.sanity` when that module
-provides them (``sanity_scores``); the lab adds its own ``grid_finite`` (count of non-finite
-predictions of pressure ratio/flow/efficiency on the physics grid; passed when 0) where that module
-gives no rows (turbine maps) or raised. A failed ``non_finite``/``grid_finite`` check is a failure of
-the family (listed in :attr:`Comparison.failures`, ranked last); a sanity function that raised gets a
-failed ``sanity`` row with its message, and the lab's ``grid_finite`` is computed instead.
-
-Ranking (:meth:`Comparison.ranking`, :func:`ranking_table`): ``ok`` families first, then ``degenerate``
-ones, then ``FAILED`` ones (fits or predictions failed), each group ordered by the mean, over the
-extrapolation protocols (``drop_lowest``, ``drop_two_lowest``, ``drop_highest``, ``loso``) that apply,
-of the RMS orthogonal distance — the one error measure that is fair to Model I and Model II families
-alike (spec 08 §8.2); ties by the in-map RMS orthogonal distance; families that do not apply
-(``not_applicable``, e.g. without the requested direction) last and without a rank. The ranking is in
-``to_json_dict()["ranking"]`` too.
+:mod:`jturbo.lab.compare` is the entry point (and its docstring the description of how a comparison
+runs); :mod:`jturbo.lab.parallel` runs this engine in worker processes. Both import this module, which
+imports neither.
 """
+
 
 from __future__ import annotations
 
@@ -70,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from jturbo.errors import JturboError
+from jturbo.family import AbstractFamily
 from jturbo.lab import judge
 from jturbo.lab.protocols import POINT_PROTOCOLS, Plan, Split, plans as make_plans, resolve_protocols
 from jturbo.maps import AbstractMap
@@ -100,15 +51,16 @@ class FamilyEntry:
     family: object | None
     error: str | None = None
     by_name: bool = False  # built from the registry by name (so a worker process can build it too)
+    options: dict = field(default_factory=dict)  # the lab_options it was built with (by name only)
 
 
-#: options the lab gives the registry families it builds by name (recorded in ``Comparison.settings``;
-#: families passed as objects are used as they are). The lab fits every family 11 times (in_map, the drop
-#: protocols and one fit per left-out line), so the Model I MLP runs 64 multistart starts per fit instead
-#: of its default 384 (~7 % of its starts reach the best basin on GT35V: 64 starts miss it with
-#: probability ~1 %). The Model II MLP keeps its default: its weight-spread multistart needs ~30 starts
-#: per efficiency weight (64 starts give 0.45 % / 1.62 points in-map on GT35V instead of 0.49 % / 1.44).
-LAB_FAMILY_OPTIONS: dict[str, dict] = {"mlp_model1": {"n_starts": 64}}
+def lab_options(kind: str, name: str) -> dict:
+    """The options the lab builds the registry family ``name`` with (its contract's ``lab_options``,
+    :mod:`jturbo.family`; recorded in ``Comparison.settings``; families passed as objects are used as
+    they are)."""
+    from jturbo.api import registry_for
+
+    return dict(registry_for(kind).family_class(name).lab_options)
 
 
 def registered_families(kind: str) -> list[str]:
@@ -142,7 +94,10 @@ def resolve_families(kind: str, spec="all") -> list[FamilyEntry]:
     out, seen = [], set()
     for item in items:
         if not isinstance(item, str):
-            name = str(getattr(item, "name", type(item).__name__))
+            if not isinstance(item, AbstractFamily):
+                raise CompareError(f"{item!r} is not a model family (expected a registered family name or an "
+                                   "instance of a jturbo.family.AbstractFamily subclass)")
+            name = item.name
             entry = FamilyEntry(name, item)
         else:
             name = item
@@ -150,8 +105,8 @@ def resolve_families(kind: str, spec="all") -> list[FamilyEntry]:
             if name not in known:
                 raise CompareError(f"unknown {kind} family '{name}' (registered: {', '.join(known) or 'none'})")
             try:
-                entry = FamilyEntry(name, registry_for(kind).get_family(name, **LAB_FAMILY_OPTIONS.get(name, {})),
-                                    by_name=True)
+                opts = lab_options(kind, name)
+                entry = FamilyEntry(name, registry_for(kind).get_family(name, **opts), by_name=True, options=opts)
             except Exception as e:  # a broken family module must not stop the comparison
                 entry = FamilyEntry(name, None, f"could not build the family: {type(e).__name__}: {e}", True)
         if name in seen:
@@ -163,7 +118,7 @@ def resolve_families(kind: str, spec="all") -> list[FamilyEntry]:
 
 def _fit_direction(family, direction: str) -> tuple[str | None, str]:
     """(direction to fit, reason when not applicable)."""
-    dirs = tuple(getattr(family, "directions", ("II",)))
+    dirs = tuple(family.directions)
     if direction == "auto":
         return ("II" if "II" in dirs else dirs[0]), ""
     if direction not in dirs:
@@ -571,40 +526,15 @@ def default_sanity() -> Callable | None:
 
 
 # ---- the main entry point -------------------------------------------------------------------------------
-def compare(m: AbstractMap, families="all", protocols="all", *, direction: str = "auto", batch: bool = True,
-            progress: bool = False, sanity: Callable | None | str = "default", curves: bool = True,
-            workers: int = 1, executor=None, **plan_options) -> Comparison:
-    """Fit every family under every protocol on map ``m`` and judge them (see the module docstring).
-
-    Args:
-        m: a :class:`~jturbo.maps.CompressorMap` or :class:`~jturbo.maps.TurbineMap` (or a path).
-        families: ``"all"`` (the registry of the map's kind), ``"a,b"``, or a list of names / family objects.
-        protocols: ``"all"``, ``"a,b"`` or a list (:data:`jturbo.lab.protocols.PROTOCOLS`).
-        direction: ``"auto"``, ``"I"`` or ``"II"`` (see the module docstring).
-        batch: run the fits of a batchable family as one vmapped solve (:mod:`jturbo.lab.batched`).
-        progress: show a ``tqdm`` progress bar on stderr.
-        sanity: ``sanity(fit, map, grid) -> [{"check", "value", "passed", "message"?}, ...]`` adding
-            sanity scores; ``"default"`` uses :func:`default_sanity`; ``None`` only the lab's own check.
-        curves: compute the numbers the figures draw (:mod:`jturbo.lab.curves`) right after each family.
-        workers: > 1 runs one family per task in that many spawned processes (:mod:`jturbo.lab.parallel`);
-            the result is the same. (``jturbo compare`` instead shares the families between this
-            process and one helper process: :func:`jturbo.lab.parallel.compare_shared`.)
-        executor: a process pool to use instead (e.g. shared with :func:`jturbo.lab.report.write_report`).
-        **plan_options: passed to :func:`jturbo.lab.protocols.plan` (``min_fit_lines``, grid options).
-    """
+def compare_in_process(m: AbstractMap, families="all", protocols="all", *, direction: str = "auto",
+                       batch: bool = True, progress: bool = False, sanity: Callable | None | str = "default",
+                       curves: bool = True, **plan_options) -> Comparison:
+    """:func:`jturbo.lab.compare.compare` in this process (the arguments are that function's)."""
     from tqdm import tqdm
 
     from jturbo.api import load_map
     from jturbo.compressor.memo import reuse_fits
 
-    if executor is not None or workers > 1:
-        from jturbo.lab import parallel
-
-        options = dict(direction=direction, batch=batch, sanity=sanity, curves=curves, **plan_options)
-        if executor is not None:
-            return parallel.compare_parallel(m, families, protocols, executor=executor, progress=progress, **options)
-        with parallel.make_executor(workers) as ex:
-            return parallel.compare_parallel(m, families, protocols, executor=ex, progress=progress, **options)
     t_start = time.perf_counter()
     m = load_map(m)
     if direction not in DIRECTIONS:
@@ -666,8 +596,7 @@ def compare(m: AbstractMap, families="all", protocols="all", *, direction: str =
     settings = {"families": [e.name for e in entries], "protocols": list(protocol_names), "direction": direction,
                 "batch": batch, "normalisation": {"flow_span": norm.flow_span, "ratio_span": norm.ratio_span},
                 "plan_options": dict(plan_options),
-                "family_options": {e.name: dict(LAB_FAMILY_OPTIONS[e.name]) for e in entries
-                                   if e.by_name and e.name in LAB_FAMILY_OPTIONS},
+                "family_options": {e.name: dict(e.options) for e in entries if e.by_name and e.options},
                 "sanity": getattr(sanity_fn, "__module__", None) if sanity_fn is not None else None}
     return Comparison(m, metrics, sanity_df, residuals, runs, plan_map, failures, settings, timings, grids,
                       curve_data)
@@ -778,11 +707,41 @@ def short_ranking(c: Comparison) -> pd.DataFrame:
     return rk[[k for k in SHORT_RANKING if k in rk.columns]]
 
 
+def identical_flow_laws(c: Comparison) -> list[str]:
+    """Sentences naming families whose pressure-ratio and flow results are identical under every protocol
+    (e.g. ``canova`` and ``jensen_kristensen``: one flow law, (2.40)-(2.41), fitted the same way; they
+    differ in their efficiency models only)."""
+    mt = c.metrics[c.metrics.output.isin(["pressure_ratio", "mass_flow", "orthogonal_distance"])
+                   & c.metrics.status.isin(["ok", "degenerate"])]
+    fams = [f for f in c.families if len(mt[mt.family == f])]
+    key = {}
+    for f in fams:
+        sub = mt[mt.family == f].sort_values(["protocol", "output"])
+        key[f] = (tuple(zip(sub.protocol, sub.output)), sub[["mean_pct", "rms_pct", "max_pct"]].to_numpy())
+    groups, done = [], set()
+    for i, a in enumerate(fams):
+        if a in done:
+            continue
+        group = [a]
+        for b in fams[i + 1:]:
+            if b not in done and key[a][0] == key[b][0] and np.allclose(key[a][1], key[b][1], rtol=1e-9, atol=1e-12):
+                group.append(b)
+        if len(group) > 1:
+            done.update(group)
+            groups.append(group)
+    out = []
+    for g in groups:
+        law = {type(c.runs[f].family).pressure_ratio for f in g if c.runs[f].family is not None}
+        why = (f"they share one flow law ({next(iter(law)).__qualname__}) fitted the same way"
+               if len(law) == 1 else "their flow models give the same predictions")
+        out.append(f"{', '.join(f'`{f}`' for f in g)} give identical pressure-ratio, flow and distance results: "
+                   f"{why}; they differ in efficiency only")
+    return out
+
+
 def ranking_notes(c: Comparison) -> list[str]:
     """Lines printed under the ranking: why each family that is not ``ok`` is not (its status and reason),
     and which families give identical flow-law numbers."""
-    from jturbo.lab.report import identical_flow_laws
-
     rk = ranking_table(c)
     out = [f"{r.family}: {r.status}: {r.reason}" for r in rk.itertuples(index=False) if r.status != "ok"]
     out += [s.replace("`", "") for s in identical_flow_laws(c)]

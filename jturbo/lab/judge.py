@@ -113,11 +113,11 @@ def predict(fit, method: str, *arrays) -> np.ndarray:
 
 
 def _family(fit):
-    return getattr(fit, "family", None)
+    return fit.family
 
 
 def _directions(fit) -> tuple[str, ...]:
-    return tuple(getattr(_family(fit), "directions", ("II",)))
+    return tuple(fit.family.directions)
 
 
 def _has_efficiency(fit) -> bool:
@@ -264,14 +264,14 @@ def supported_outputs(family, kind: str) -> dict[str, str]:
     """``{output: ""}`` for the outputs a family can be judged on, ``{output: reason}`` for the others."""
     out = {}
     if kind == "compressor":
-        dirs = tuple(getattr(family, "directions", ("II",)))
+        dirs = tuple(family.directions)
         out["pressure_ratio"] = "" if "II" in dirs else "the family has no Model II (pressure ratio from flow)"
         out["mass_flow"] = "" if "I" in dirs else "the family has no Model I (flow from pressure ratio)"
     else:
         out["pressure_ratio"] = "turbine maps are judged on flow at the measured expansion ratio"
         out["mass_flow"] = ""
     out["orthogonal_distance"] = ""
-    out["efficiency"] = ("" if getattr(family, "predicts_efficiency", False)
+    out["efficiency"] = ("" if family.predicts_efficiency
                          else "the family does not predict efficiency")
     return out
 

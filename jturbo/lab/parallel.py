@@ -41,6 +41,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from jturbo.lab.comparison import Comparison, compare_in_process, resolve_families
 from jturbo.resources import available_memory_bytes
 
 
@@ -189,10 +190,8 @@ def cap_workers(requested: int, *, cores: int | None = None, memory_bytes: int |
 def _compare_one(m, family, protocols, options, figure_folder: str | None = None, dpi: float | None = None):
     """The comparison of one family (or a list of families, compared in one call); with ``figure_folder``
     their map figures are drawn there at once (a family's map figure needs nothing of the others)."""
-    from jturbo.lab.compare import compare
-
-    c = compare(m, families=list(family) if isinstance(family, (list, tuple)) else [family], protocols=protocols,
-                **options)
+    c = compare_in_process(m, families=list(family) if isinstance(family, (list, tuple)) else [family],
+                           protocols=protocols, **options)
     if figure_folder is not None:
         from jturbo.lab import figures
 
@@ -203,8 +202,6 @@ def _compare_one(m, family, protocols, options, figure_folder: str | None = None
 
 def merge(comparisons, names=None):
     """One :class:`Comparison` from single-family comparisons of the same map and protocols."""
-    from jturbo.lab.compare import Comparison
-
     cs = list(comparisons)
     first = cs[0]
     names = names or [n for c in cs for n in c.families]
@@ -244,7 +241,6 @@ def compare_parallel(m, families="all", protocols="all", *, executor: ProcessPoo
     from tqdm import tqdm
 
     from jturbo.api import load_map
-    from jturbo.lab.compare import resolve_families
     from jturbo.lab.protocols import resolve_protocols
 
     t0 = time.perf_counter()
@@ -267,12 +263,12 @@ def compare_parallel(m, families="all", protocols="all", *, executor: ProcessPoo
     return c
 
 
-#: relative warm run time of the registry families in a comparison (GT35V, 2-core CPU, seconds; hybrid
-#: with its members' fits reused), used only to hand out the costliest work first in
-#: :func:`compare_shared` (longest-first scheduling keeps the two processes finishing together);
-#: unknown families count 1.
-RELATIVE_COST = {"mlp": 6.0, "mls": 4.5, "ellipse": 3.0, "canova": 1.8, "hybrid": 1.5, "zslm": 1.5,
-                 "mlp_model1": 1.5, "canova_staged": 1.2, "mueller": 1.0, "jensen_kristensen": 1.0}
+def relative_cost(entry) -> float:
+    """The family's declared ``relative_cost`` (:mod:`jturbo.family`: warm run time in a comparison
+    relative to the cheap grey boxes), used only to hand out the costliest work first in
+    :func:`compare_shared` (longest-first scheduling keeps the two processes finishing together); 1 for
+    a family that could not be built."""
+    return 1.0 if entry.family is None else float(entry.family.relative_cost)
 
 
 def work_items(entries) -> list[tuple[int, ...]]:
@@ -285,18 +281,18 @@ def work_items(entries) -> list[tuple[int, ...]]:
     claimed: set[int] = set()
     groups = []
     for i, e in enumerate(entries):
-        members = getattr(e.family, "member_families", None)
-        if i in claimed or not callable(members):
+        members = () if e.family is None else e.family.member_families()
+        if i in claimed or not members:
             continue
         mine = [j for j, f in enumerate(entries) if j != i and j not in claimed and f.family is not None
-                and any(_same_family(f.family, g) for g in members())]
+                and any(_same_family(f.family, g) for g in members)]
         if mine:
             groups.append(tuple(mine) + (i,))
             claimed.update(mine + [i])
     groups += [(i,) for i in range(len(entries)) if i not in claimed]
 
     def cost(g):
-        return sum(RELATIVE_COST.get(entries[i].name, 1.0) for i in g)
+        return sum(relative_cost(entries[i]) for i in g)
 
     return sorted(groups, key=lambda g: -cost(g))
 
@@ -332,7 +328,6 @@ def compare_shared(m, families="all", protocols="all", *, executor: ProcessPoolE
 
     from jturbo.api import load_map
     from jturbo.compressor.memo import reuse_fits
-    from jturbo.lab.compare import resolve_families
     from jturbo.lab.protocols import resolve_protocols
 
     t0 = time.perf_counter()
@@ -418,7 +413,7 @@ def warm_up() -> bool:
     the worker then starts while this process is still fitting)."""
     import matplotlib.figure  # noqa: F401
 
-    from jturbo.lab import compare, figures  # noqa: F401
+    from jturbo.lab import comparison, figures  # noqa: F401
 
     return True
 

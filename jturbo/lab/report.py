@@ -31,7 +31,7 @@ import pandas as pd
 
 from jturbo.io.atomic import atomic_output, atomic_write_text
 from jturbo.lab import judge
-from jturbo.lab.compare import METRIC_COLUMNS, SANITY_COLUMNS, Comparison
+from jturbo.lab.comparison import METRIC_COLUMNS, SANITY_COLUMNS, Comparison, identical_flow_laws
 from jturbo.lab.protocols import DESCRIPTIONS
 
 SOFTWARE = ("jax", "jaxlib", "numpy", "scipy", "pandas", "matplotlib", "optax", "equinox", "optimistix")
@@ -175,38 +175,6 @@ def _failures_section(c: Comparison) -> str:
     return "\n".join(lines)
 
 
-def identical_flow_laws(c: Comparison) -> list[str]:
-    """Sentences naming families whose pressure-ratio and flow results are identical under every protocol
-    (e.g. ``canova`` and ``jensen_kristensen``: one flow law, (2.40)-(2.41), fitted the same way; they
-    differ in their efficiency models only)."""
-    mt = c.metrics[c.metrics.output.isin(["pressure_ratio", "mass_flow", "orthogonal_distance"])
-                   & c.metrics.status.isin(["ok", "degenerate"])]
-    fams = [f for f in c.families if len(mt[mt.family == f])]
-    key = {}
-    for f in fams:
-        sub = mt[mt.family == f].sort_values(["protocol", "output"])
-        key[f] = (tuple(zip(sub.protocol, sub.output)), sub[["mean_pct", "rms_pct", "max_pct"]].to_numpy())
-    groups, done = [], set()
-    for i, a in enumerate(fams):
-        if a in done:
-            continue
-        group = [a]
-        for b in fams[i + 1:]:
-            if b not in done and key[a][0] == key[b][0] and np.allclose(key[a][1], key[b][1], rtol=1e-9, atol=1e-12):
-                group.append(b)
-        if len(group) > 1:
-            done.update(group)
-            groups.append(group)
-    out = []
-    for g in groups:
-        law = {type(c.runs[f].family).pressure_ratio for f in g if c.runs[f].family is not None}
-        why = (f"they share one flow law ({next(iter(law)).__qualname__}) fitted the same way"
-               if len(law) == 1 else "their flow models give the same predictions")
-        out.append(f"{', '.join(f'`{f}`' for f in g)} give identical pressure-ratio, flow and distance results: "
-                   f"{why}; they differ in efficiency only")
-    return out
-
-
 def _protocols_section(c: Comparison) -> str:
     rows = []
     for p, pl in c.plans.items():
@@ -235,7 +203,7 @@ def _family_section(c: Comparison, name: str, figures: dict[str, str]) -> str:
     run = c.runs[name]
     mt = c.metrics[c.metrics.family == name]
     lines = [f"### {name}", ""]
-    desc = getattr(run.family, "description", "") if run.family is not None else ""
+    desc = run.family.description if run.family is not None else ""
     if desc:
         lines += [desc, ""]
     t = c.timings["families"].get(name, {})

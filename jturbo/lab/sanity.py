@@ -139,7 +139,7 @@ def failed_checks(rows) -> list[str]:
 
 
 def _has(fit, direction):
-    return direction in getattr(fit.family, "directions", ())
+    return direction in fit.family.directions
 
 
 def grid_speeds(m=None, grid=None, *, speed_min=None, speed_fraction=SPEED_FRACTION, n_speeds=N_SPEEDS,
@@ -293,7 +293,7 @@ def sanity_scores(fit, m=None, grid=None, *, speed_min=None, speed_fraction=SPEE
     p_eps, p_low = p_all[-2], p_all[-1]
     eff = None
     # the fit, not the family, decides: a family with efficiency fitted to a map without efficiency has none
-    if getattr(fit, "has_efficiency", getattr(fit.family, "predicts_efficiency", False)):
+    if fit.has_efficiency:
         eff = np.asarray(fit.predict_efficiency(s.ravel(), q.ravel()), float).reshape(S, F)
 
     rows = []

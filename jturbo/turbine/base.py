@@ -1,6 +1,6 @@
 """The contract every turbine map family honours, and the fitted model it produces (spec 03).
 
-Mirrors :mod:`jturbo.compressor.base`. A family is a small immutable recipe (a frozen, hashable
+On the shared contract of :mod:`jturbo.family`, like :mod:`jturbo.compressor.base`. A family is a small immutable recipe (a frozen, hashable
 dataclass whose fields are options). Turbines are used as Model I (spec 01 §1.6, Moraal "Turbine"):
 flow from expansion ratio and speed, plus efficiency; a VGT adds the vane position xi in [0, 1]
 (jturbo's convention: 1 = fully open, largest flow). A family provides
@@ -12,9 +12,9 @@ flow from expansion ratio and speed, plus efficiency; a VGT adds the vane positi
   speed, vane)`` (the expansion ratio where the flow vanishes, beta_0);
 - ``transforms(params)`` (constraints as parameter transforms, not clipping) and ``free_mask`` (which
   parameters are held fixed);
-- ``fit(m)``: by default :func:`fit_joint` — the efficiency coefficients by least squares of the
+- ``fit_procedure(m)`` (called by ``fit(m)`` of :mod:`jturbo.family`): by default :func:`fit_joint` — the efficiency coefficients by least squares of the
   efficiency error (the U/C model does not depend on the flow), then every flow parameter jointly by
-  least squares of the relative flow error on all points. Staged and MLP families override ``fit``.
+  least squares of the relative flow error on all points. Staged and MLP families override ``fit_procedure``. Turbine families take no physics penalty.
   A family never contains an optimiser loop: it calls :mod:`jturbo.fitting`.
 
 Every family has the options ``low_ratio_cutoff`` / ``low_ratio_weight``: efficiency points with an
@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.compressor.base import FamilyError, is_traced, traced_call, unfitted_as_none
+from jturbo.family import AbstractFamily, FamilyError, FamilyFit, is_traced, traced_call
 from jturbo.maps import TurbineMap
 from jturbo.turbine import efficiency as te
 from jturbo.turbine import scales as sc
@@ -60,7 +60,7 @@ def bucket(n: int, buckets=POINT_BUCKETS) -> int:
 
 
 @dataclass(frozen=True)
-class AbstractTurbineFamily(abc.ABC):
+class AbstractTurbineFamily(AbstractFamily):
     """Base of all turbine families (see module docstring).
 
     Options:
@@ -73,11 +73,10 @@ class AbstractTurbineFamily(abc.ABC):
         max_steps: Levenberg–Marquardt iteration cap per stage.
     """
 
-    name: ClassVar[str]
-    predicts_efficiency: ClassVar[bool] = True
+    kind: ClassVar[str] = "turbine"
     supports_vgt: ClassVar[bool] = True
-    description: ClassVar[str] = ""
     directions: ClassVar[tuple[str, ...]] = ("I",)
+    default_direction: ClassVar[str] = "I"
 
     low_ratio_cutoff: float | None = None
     low_ratio_weight: float = 0.0
@@ -143,10 +142,12 @@ class AbstractTurbineFamily(abc.ABC):
                               f"{m.vane_positions.size} vane positions (use canova_turbine or vgt_nozzle)")
 
     # ---- fitting --------------------------------------------------------------------------------
-    def fit(self, m: TurbineMap, direction: str = "I", **options) -> "TurbineFit":
-        """Fit the family to a map (default: :func:`fit_joint`)."""
-        check_direction(self, direction)
+    def fit_procedure(self, m: TurbineMap, direction: str = "I", **options) -> "TurbineFit":
+        """The family's own fit (default: :func:`fit_joint`)."""
         return fit_joint(self, m, **options)
+
+    def check_direction(self, direction) -> str:
+        return check_direction(self, direction)
 
 
 def check_direction(family, direction) -> str:
@@ -203,7 +204,7 @@ def _pad(a: np.ndarray, size: int) -> np.ndarray:
 
 
 @dataclass
-class TurbineFit:
+class TurbineFit(FamilyFit):
     """A fitted turbine family: parameters, fit diagnostics and vectorised predictions.
 
     Attributes:
@@ -230,16 +231,6 @@ class TurbineFit:
     efficiency_fitted: bool | None = None
     extra: dict = field(default_factory=dict)
     direction: str = "I"
-
-    @property
-    def has_efficiency(self) -> bool:
-        if self.efficiency_fitted is None:
-            return bool(self.family.predicts_efficiency)
-        return bool(self.efficiency_fitted and self.family.predicts_efficiency)
-
-    @property
-    def converged(self) -> bool:
-        return all(bool(np.all(r.converged)) for r in self.results.values())
 
     @property
     def vanes(self) -> np.ndarray:
@@ -282,10 +273,7 @@ class TurbineFit:
 
     def predict_efficiency(self, speed, expansion_ratio, vane=None) -> np.ndarray:
         """Efficiency [-] at map speed and expansion ratio (and vane position for a VGT)."""
-        if not self.has_efficiency:
-            why = ("the family does not predict efficiency" if not self.family.predicts_efficiency
-                   else "the map it was fitted to has no efficiency data")
-            raise FamilyError(f"this '{self.family.name}' fit has no efficiency model: {why}")
+        self.require_efficiency()
         if is_traced(speed, expansion_ratio, vane):
             return self._traced("efficiency", speed, expansion_ratio, vane)
         return self._call(_predictor(self.family, "efficiency"), speed, expansion_ratio, vane)
@@ -346,21 +334,6 @@ class TurbineFit:
             e = self.predict_efficiency(m.speed, m.expansion_ratio, v)
             out["efficiency"] = error_stats(e[ok], np.asarray(m.efficiency)[ok], "absolute")
         return out
-
-    def summary(self) -> dict:
-        tolist = lambda t: jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), t)  # noqa: E731
-        std = (tolist(self.param_std) if self.param_std is not None
-               else {k: tolist(r.param_std) for k, r in self.results.items()})
-        return {
-            "family": self.family.name,
-            "direction": self.direction,
-            "converged": self.converged,
-            "efficiency_fitted": self.has_efficiency,
-            "params": unfitted_as_none(tolist(self.params), self.has_efficiency),
-            "param_std": unfitted_as_none(std, self.has_efficiency),
-            "nominal_scales": list(self.nominal),
-            "notes": list(self.notes),
-        }
 
 
 # ---- the default joint fit --------------------------------------------------------------------------

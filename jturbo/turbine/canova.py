@@ -48,9 +48,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jturbo import thermo
-from jturbo.compressor.guards import soft_floor
+from jturbo.guards import soft_floor
 from jturbo.fitting import Identity, Interval, Positive
 from jturbo.maps import TurbineMap
+from jturbo.turbine import canova_stages as cs
 from jturbo.turbine import scales as sc
 from jturbo.turbine import vane as vb
 from jturbo.turbine.base import AbstractTurbineFamily, FamilyError, TurbineFit, initial_efficiency
@@ -174,9 +175,7 @@ class CanovaTurbine(AbstractTurbineFamily):
 
     # ---- set-up -------------------------------------------------------------------------------------
     def init_params(self, m: TurbineMap, scales: sc.TurbineScales) -> dict:
-        """Efficiency by linear least squares; flow from the source's staged procedure (canova_staged)."""
-        from jturbo.turbine import canova_staged as cs
-
+        """Efficiency by linear least squares; flow from the source's staged procedure (canova_stages)."""
         eff = {"a": initial_efficiency(self, m, scales)}
         n, _ = mean_exponents(m, scales, self.eff_weights(m))
         st = cs.staged_flow_search(m, scales, n)

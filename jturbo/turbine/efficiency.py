@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from jturbo.compressor.guards import soft_cap, soft_floor, soft_unit
+from jturbo.guards import soft_cap, soft_floor, soft_unit
 from jturbo.turbine import scales as sc
 from jturbo.turbine import vane as vb
 

@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.compressor.guards import soft_unit
+from jturbo.guards import soft_unit
 from jturbo.maps import TurbineMap
 from jturbo.turbine import scales as sc
 from jturbo.turbine import vane as vb
@@ -198,7 +198,7 @@ class TurbineMLP(AbstractTurbineFamily):
         hi = {"W1": l1, "b1": 1.0, "W2": l2, "b2": np.asarray(net["b2"]) + 0.3}
         return lo, hi
 
-    def fit(self, m: TurbineMap, direction: str = "I", *, max_steps: int | None = None, **lsq) -> TurbineFit:
+    def fit_procedure(self, m: TurbineMap, direction: str = "I", *, max_steps: int | None = None, **lsq) -> TurbineFit:
         from jturbo.fitting import multistart
 
         check_direction(self, direction)

@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jturbo import thermo
-from jturbo.compressor.guards import soft_floor
+from jturbo.guards import soft_floor
 from jturbo.fitting import Identity, Interval
 from jturbo.maps import TurbineMap
 from jturbo.turbine import scales as sc

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import jturbo  # noqa: F401  (float64)
-from jturbo.compressor import base
+from jturbo.compressor import fitted as base  # the fitted model and its prediction padding
 from jturbo.compressor.base import CompressorFit
 from jturbo.compressor.canova import Canova
 from jturbo.compressor.scales import scales_for

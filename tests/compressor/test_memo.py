@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from jturbo.compressor import memo
+from jturbo.family import NO_PENALTY, AbstractFamily, PhysicsPenalty
 from jturbo.maps import CompressorMap, MapMeta
 
 CALLS: list = []
@@ -25,22 +26,29 @@ class FakeFit:
 
 
 @dataclass(frozen=True)
-class Counting:
-    """fit = mean pressure ratio x scale; records every call."""
+class Counting(AbstractFamily):
+    """fit = mean pressure ratio x scale (x (1 + penalty weight)); records every call."""
 
     name: ClassVar[str] = "counting_test"
+    directions: ClassVar[tuple[str, ...]] = ("I", "II")
     scale: float = 1.0
-    native_physics: ClassVar[bool] = False
 
-    def fit(self, m, direction="II", **options):
-        CALLS.append((self, direction, options))
-        return FakeFit(float(np.mean(m.pressure_ratio)) * self.scale, ["fitted"])
+    def fit_map(self, m, direction, penalty, **options):
+        CALLS.append((self, direction, penalty, options))
+        return FakeFit(float(np.mean(m.pressure_ratio)) * self.scale * (1.0 + penalty.weight), ["fitted"])
+
+    def fit_procedure(self, m, direction="II", **options):
+        return self.fit_map(m, direction, NO_PENALTY, **options)
 
 
 @dataclass(frozen=True)
 class NativeCounting(Counting):
-    native_physics: ClassVar[bool] = True
+    """A family with its own ``physics_weight`` option: its default penalty."""
+
     physics_weight: float = 0.5
+
+    def default_penalty(self):
+        return PhysicsPenalty(self.physics_weight)
 
 
 def a_map(pr_last=2.0):
@@ -92,6 +100,9 @@ def test_physics_weight_is_resolved_like_the_family_resolves_it():
         memo.fit_once(NativeCounting(), a_map(), physics_weight=0.5)  # absent = its own weight
         assert len(CALLS) == 2
         memo.fit_once(NativeCounting(), a_map(), physics_weight=0.0)
+        assert len(CALLS) == 3
+        memo.fit_once(NativeCounting(), a_map(), penalty=PhysicsPenalty(0.5))  # the value form: same fit
+        memo.fit_once(NativeCounting(), a_map(), penalty=0.0)
         assert len(CALLS) == 3
 
 

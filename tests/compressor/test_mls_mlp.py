@@ -15,7 +15,7 @@ import pytest
 import jturbo  # noqa: F401  (float64)
 from jturbo.compressor import mls as M
 from jturbo.compressor.base import FamilyError
-from jturbo.compressor.guards import soft_unit
+from jturbo.guards import soft_unit
 from jturbo.compressor.mlp import CompressorMLP
 from jturbo.compressor.mls import MLS, extrapolating
 from jturbo.io import read_map

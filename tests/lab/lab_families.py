@@ -1,6 +1,7 @@
 """Tiny analytic compressor families for the lab tests (independent of the real families' progress).
 
-``Quadratic``: Model I and II, default joint fit of the base contract, closed-form everything:
+``Quadratic``: Model I and II, default joint fit of the base contract (so it declares ``batched_refit``:
+the lab fits its splits as one vmapped solve), closed-form everything:
 
     Pi   = 1 + Ma^2 (a0 + a1 Ma) - b (m / M0)^p            (p = ``power``, 2 or 1)
     m    = M0 ((Ma^2 (a0 + a1 Ma) + 1 - Pi) / b)^(1/p)      (Model I, the inverse)
@@ -40,6 +41,7 @@ class Quadratic(AbstractCompressorFamily):
     name: ClassVar[str] = "quadratic_test"
     directions: ClassVar[tuple[str, ...]] = ("I", "II")
     predicts_efficiency: ClassVar[bool] = True
+    batched_refit: ClassVar[bool] = True
     power: int = 2
 
     def init_params(self, m, scales):
@@ -91,11 +93,12 @@ SEEN: list = []
 @dataclass(frozen=True)
 class Spy(Quadratic):
     """Records every map it is fitted on (in ``SEEN``) and returns the ``Quadratic`` fit of it (so that
-    it shares Quadratic's compiled solver and predictions; its own ``fit`` makes it non-batchable)."""
+    it shares Quadratic's compiled solver and predictions; its own procedure is not batchable)."""
 
     name: ClassVar[str] = "spy_test"
+    batched_refit: ClassVar[bool] = False
 
-    def fit(self, m, direction="II", **options):
+    def fit_procedure(self, m, direction="II", **options):
         SEEN.append(m)
         return Quadratic().fit(m, direction, **options)
 

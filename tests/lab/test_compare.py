@@ -26,8 +26,9 @@ N_LINES = 5
 @dataclass(frozen=True)
 class Raiser(Quadratic):
     name: ClassVar[str] = "raiser_test"
+    batched_refit: ClassVar[bool] = False
 
-    def fit(self, m, direction="II", **options):
+    def fit_procedure(self, m, direction="II", **options):
         raise RuntimeError("this family always fails to fit")
 
 
@@ -231,7 +232,7 @@ def test_a_family_that_raises_is_reported(synth):
 def test_a_registered_family_that_cannot_be_built_is_reported(synth, monkeypatch):
     from jturbo.compressor import registry
 
-    monkeypatch.setitem(registry._FAMILIES, "ghost", "jturbo.no_such_module:Ghost")
+    monkeypatch.setitem(registry.REGISTRY._families, "ghost", "jturbo.no_such_module:Ghost")
     c = compare(synth, families="ghost", protocols="in_map")
     r = rows(c, "ghost")
     assert (r.status == "failed").all() and r.message.str.contains("could not build").all()
@@ -292,11 +293,12 @@ def test_parallel_comparison_equals_the_single_process_one(synth, comparison):
 
 
 def test_lab_family_options_apply_to_families_built_by_name_only():
-    from jturbo.compressor.mlp import CompressorMLP
-    from jturbo.lab.compare import LAB_FAMILY_OPTIONS, resolve_families
+    from jturbo.compressor.mlp import CompressorMLP, CompressorMLPModel1
+    from jturbo.lab.compare import resolve_families
 
     (by_name,) = resolve_families("compressor", "mlp_model1")
-    assert by_name.by_name and by_name.family.n_starts == LAB_FAMILY_OPTIONS["mlp_model1"]["n_starts"] == 64
+    assert by_name.by_name and by_name.family.n_starts == CompressorMLPModel1.lab_options["n_starts"] == 64
+    assert by_name.options == {"n_starts": 64}
     (default,) = resolve_families("compressor", "mlp")
     assert default.by_name and default.family.n_starts == CompressorMLP().n_starts
     mine = CompressorMLP(n_starts=300)

@@ -36,7 +36,9 @@ class Wild(Quadratic):
         pr = super().pressure_ratio(params, scales, speed, mass_flow)
         return jnp.where(speed > 1.01 * self.fitted_top, BLOW_UP * pr, pr)
 
-    def fit(self, m, direction="II", **options):
+    batched_refit: ClassVar[bool] = False
+
+    def fit_procedure(self, m, direction="II", **options):
         f = Quadratic().fit(m, direction, **options)
         return CompressorFit(Wild(fitted_top=float(np.max(m.speed))), f.params, f.scales, f.direction, f.results)
 

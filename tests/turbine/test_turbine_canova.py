@@ -8,7 +8,7 @@ import pytest
 
 from jturbo.maps import TurbineMap
 from jturbo.turbine import FamilyError, get_family, scales_for
-from jturbo.turbine import canova_staged as cs
+from jturbo.turbine import canova_stages as cs  # the staged procedure's stages
 from jturbo.turbine import vane as vb
 from jturbo.turbine.synthetic import SyntheticVGT, synthetic_vgt_map
 
