@@ -118,7 +118,6 @@ import numpy as np
 
 from jturbo.compressor import mlp_lm, mlp_polish, mlp_search, physics
 from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, FamilyError, PhysicsPenalty
-from jturbo.guards import soft_unit
 from jturbo.compressor.mlp_network import (  # noqa: F401  (the network, re-exported)
     EFF_FLOOR,
     GAMMA,
