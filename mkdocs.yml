@@ -104,6 +104,7 @@ nav:
   - Architecture:
       - Layers and data flow: architecture.md
       - Fitting engine contract: fitting_contract.md
+      - Adding a family (example): example_family.md
   - Notebooks:
       - Compressor grey boxes: notebooks/compressor_families.ipynb
       - Data-driven compressor families: notebooks/data_driven_families.ipynb

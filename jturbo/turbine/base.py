@@ -40,6 +40,7 @@ import numpy as np
 
 from jturbo.family import AbstractFamily, FamilyError, FamilyFit, is_traced, traced_call
 from jturbo.maps import TurbineMap
+from jturbo.metrics import error_stats
 from jturbo.turbine import efficiency as te
 from jturbo.turbine import scales as sc
 from jturbo.turbine import vane as vb
@@ -323,9 +324,7 @@ class TurbineFit(FamilyFit):
 
     def errors(self, m: TurbineMap) -> dict:
         """In-map errors: ``{"flow": relative [%], "efficiency": absolute [points] or None}``
-        (:func:`jturbo.lab.metrics.error_stats`); efficiency on points with efficiency > 0."""
-        from jturbo.lab.metrics import error_stats
-
+        (:func:`jturbo.metrics.error_stats`); efficiency on points with efficiency > 0."""
         v = sc.map_vanes(m)
         q = self.predict_mass_flow(m.speed, m.expansion_ratio, v)
         out = {"flow": error_stats(q, m.mass_flow, "relative"), "efficiency": None}
