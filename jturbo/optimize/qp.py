@@ -24,6 +24,9 @@ loses digits once mu is below ~1e-11); the best iterate seen (lowest residual) i
 result is always finite and, in float64, accurate to about 1e-10.
 A row that is always satisfied (an infinite bound) is passed as A_i = 0, b_i = 1: its multiplier goes to 0.
 
+Polish: the interior point's active set (z_i > s_i) is then solved exactly as an equality-constrained
+QP (one linear solve); see :func:`_polish`.
+
 Pure JAX (lax.while_loop), jit- and vmap-able; a tiny -1e-13 I on the equality block guards
 redundant equality rows.
 """
@@ -116,4 +119,40 @@ def solve_qp(B, c, A, b, E, e, *, tol: float = 1e-10, max_iter: int = 60) -> QPS
     best0 = (d0, z0, y0, res0)
     *_, k, _, best = jax.lax.while_loop(cond, body, (d0, s0, z0, y0, jnp.asarray(0), res0, best0))
     d, z, y, res = best
+    d, z, y, res = _polish(B, c, A, b, E, e, d, z, y, res, reg, b - A @ d)
     return QPSolution(d, z, y, res <= tol, k, res)
+
+
+def _polish(B, c, A, b, E, e, d, z, y, res, reg, s):
+    """Re-solve with the interior point's active set (z_i > s_i) as equalities, one linear solve:
+
+        B d + c + A_act^T z_act + E^T y = 0,   A_act d = b_act,   E d = e,   z_inactive = 0.
+
+    Accepted when finite, z >= 0, the inactive rows hold (A d <= b + 1e-9 (1 + |b|)) and its KKT
+    residual is not worse; this removes the interior point's ~1e-11 offset from active bounds, which
+    otherwise is of the size of the SQP's last decreases and stalls its line search.
+    """
+    n, mi, me = B.shape[0], A.shape[0], E.shape[0]
+    act = (z > jnp.maximum(s, 0.0)).astype(B.dtype)
+    M = jnp.block([
+        [B, A.T * act[None, :], E.T],
+        [A * act[:, None], -jnp.diag(1.0 - act), jnp.zeros((mi, me), B.dtype)],
+        [E, jnp.zeros((me, mi), B.dtype), reg],
+    ])
+    sol = jnp.linalg.solve(M, jnp.concatenate([-c, act * b, e]))
+    d_p, z_p, y_p = sol[:n], sol[n : n + mi], sol[n + mi :]
+    r_d = B @ d_p + c + A.T @ z_p + E.T @ y_p
+    slack = b - A @ d_p
+    res_p = jnp.maximum(
+        jnp.maximum(jnp.max(jnp.abs(r_d), initial=0.0), jnp.max(jnp.abs(E @ d_p - e), initial=0.0)),
+        jnp.maximum(jnp.max(jnp.maximum(-slack, 0.0), initial=0.0), jnp.max(jnp.abs(z_p * slack), initial=0.0)),
+    )
+    ok = (
+        jnp.all(jnp.isfinite(sol))
+        & jnp.all(z_p >= -1e-12)
+        & jnp.all(slack >= -1e-9 * (1.0 + jnp.abs(b)))
+        & (res_p <= jnp.maximum(res, 1e-12))
+    )
+    z_p = jnp.maximum(z_p, 0.0)
+    pick = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
+    return pick(d_p, d), pick(z_p, z), pick(y_p, y), pick(res_p, res)

@@ -22,7 +22,9 @@ Iteration k (x_k inside the box, B_k symmetric positive definite):
    phi(x) = f(x) + rho (sum max(g_i, 0) + sum |h_j|), directional derivative
    D = grad f^T d - rho viol_1(x_k).
 3. Backtracking (alpha = 1, 1/2, ...; at most ``max_backtracks``) until
-   phi(x_k + alpha d) <= phi(x_k) + 1e-4 alpha D; a non-finite model value counts as a rejection.
+   phi(x_k + alpha d) <= phi(x_k) + 1e-4 alpha D + 1e-14 (1 + |phi(x_k)|) (the last term is rounding:
+   near the solution the decrease ~ |d|^2 drops below the last digits of phi and a strict test would
+   cut the superlinear steps into tiny ones); a non-finite model value counts as a rejection.
    As the box is convex and both x_k and x_k + d are inside it, so is every trial point.
 4. Damped BFGS (Powell): s = x_{k+1} - x_k, y = grad_x L(x_{k+1}) - grad_x L(x_k) with the new
    multipliers; if s^T y < 0.2 s^T B s, y <- theta y + (1 - theta) B s, theta = 0.8 s^T B s /
@@ -172,7 +174,7 @@ def sqp_flat(
             alpha, j, accepted, fx, gx, hx = c
             ft, gt, ht = values(st.x + alpha * d)
             phi = ft + rho * _violation_1(gt, ht)
-            ok = jnp.isfinite(phi) & (phi <= phi0 + 1e-4 * alpha * jnp.minimum(D, 0.0))
+            ok = jnp.isfinite(phi) & (phi <= phi0 + 1e-4 * alpha * jnp.minimum(D, 0.0) + 1e-14 * (1.0 + jnp.abs(phi0)))
             ok = ok & jnp.all(jnp.isfinite(gt)) & jnp.all(jnp.isfinite(ht))
             return (
                 jnp.where(ok, alpha, 0.5 * alpha), j + 1, ok,
