@@ -12,6 +12,7 @@ engine); the engine studies sit above it.
 """
 
 from jturbo import _config  # noqa: F401  (float64)
+from jturbo.optimize.calibration import CalibrationProblem, calibration_problem
 from jturbo.optimize.errors import OptimizeInputError, StudySpecError
 from jturbo.optimize.problem import Problem
 from jturbo.optimize.result import REASONS, SolveResult, reason_text, trimmed_history
@@ -19,6 +20,8 @@ from jturbo.optimize.solve import make_solver, solve, solve_batch
 from jturbo.optimize.sqp import SQPOptions
 
 __all__ = [
+    "CalibrationProblem",
+    "calibration_problem",
     "OptimizeInputError",
     "Problem",
     "REASONS",
