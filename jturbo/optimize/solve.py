@@ -67,6 +67,11 @@ def _flat_like(value, u_example, default: float, what: str) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
+def flat_bounds(problem: Problem, u_example) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of ``problem`` as flat float64 vectors in the order of ``ravel_pytree(u_example)``."""
+    return _flat_like(problem.lower, u_example, -np.inf, "lower"), _flat_like(problem.upper, u_example, np.inf, "upper")
+
+
 def _row_scale(value, m: int, what: str) -> np.ndarray:
     if value is None:
         return np.ones(m)
@@ -220,9 +225,14 @@ def _compiled(problem: Problem, structure, params_structure, options: SQPOptions
     p_example = params_structure[2]
     spec = _Spec(problem, u_example, p_example)
     run = _build(problem, spec, u_example, options)
+
+    def at_start(u, p):
+        return problem.objective(u, p), problem.inequality_values(u, p), problem.equality_values(u, p)
+
     if batched:
-        run = jax.vmap(run, in_axes=(0, 0 if params_batched else None))
-    return spec, jax.jit(run)
+        axes = (0, 0 if params_batched else None)
+        run, at_start = jax.vmap(run, in_axes=axes), jax.vmap(at_start, in_axes=axes)
+    return spec, jax.jit(run), jax.jit(at_start)
 
 
 def _params_structure(params):
@@ -248,10 +258,9 @@ class _Hashed(tuple):
 def solve(problem: Problem, u0, params=None, options: SQPOptions = SQPOptions()) -> SolveResult:
     """Solve one instance from the start ``u0`` (a pytree of floats inside the bounds)."""
     u0 = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype=np.float64), u0)
-    spec, run = _compiled(problem, _structure_key(u0), _params_structure(params), options, False, False)
+    spec, run, at_start = _compiled(problem, _structure_key(u0), _params_structure(params), options, False, False)
     flat = np.asarray(ravel_pytree(u0)[0])[None, :]
-    f0 = problem.objective(u0, params)
-    _check_starts(problem, spec, flat, f0, problem.inequality_values(u0, params), problem.equality_values(u0, params), False)
+    _check_starts(problem, spec, flat, *at_start(u0, params), False)
     return run(u0, params)
 
 
@@ -274,12 +283,7 @@ def solve_batch(problem: Problem, u0s, params=None, options: SQPOptions = SQPOpt
                 )
     u_one = jax.tree_util.tree_map(lambda a: a[0], u0s)
     p_one = None if params is None else jax.tree_util.tree_map(lambda a: np.asarray(a)[0], params)
-    spec, run = _compiled(problem, _structure_key(u_one), _params_structure(p_one), options, True, params_batched)
-    flat = np.asarray(jax.vmap(lambda u: ravel_pytree(u)[0])(u0s))
-    p_axis = 0 if params_batched else None
-    f0, g0, h0 = jax.jit(jax.vmap(
-        lambda u, p: (problem.objective(u, p), problem.inequality_values(u, p), problem.equality_values(u, p)),
-        in_axes=(0, p_axis),
-    ))(u0s, params)
-    _check_starts(problem, spec, flat, f0, g0, h0, True)
+    spec, run, at_start = _compiled(problem, _structure_key(u_one), _params_structure(p_one), options, True, params_batched)
+    flat = np.concatenate([np.reshape(l, (nb, -1)) for l in leaves], axis=1)  # the order of ravel_pytree
+    _check_starts(problem, spec, flat, *at_start(u0s, params), True)
     return run(u0s, params)
