@@ -21,7 +21,10 @@ Iteration k (x_k inside the box, B_k symmetric positive definite):
 2. Penalty rho_k = max(rho_{k-1}, 2 max(|lambda|, |nu|) + 1e-6) for the l1 merit
    phi(x) = f(x) + rho (sum max(g_i, 0) + sum |h_j|), directional derivative
    D = grad f^T d - rho viol_1(x_k).
-3. Backtracking (alpha = 1, 1/2, ...; at most ``max_backtracks``) until
+3. The full step x_k + d; if the merit test below rejects it, one second-order correction
+   (Maratos effect: a nonlinear constraint's curvature rejects good full steps near the solution)
+   x_k + d + d_c with d_c = -A_c^T (A_c A_c^T)^{-1} c(x_k + d) over the QP's active rows A_c (clipped
+   to the box); then backtracking (alpha = 1/2, 1/4, ...; at most ``max_backtracks``) until
    phi(x_k + alpha d) <= phi(x_k) + 1e-4 alpha D + 1e-14 (1 + |phi(x_k)|) (the last term is rounding:
    near the solution the decrease ~ |d|^2 drops below the last digits of phi and a strict test would
    cut the superlinear steps into tiny ones); a non-finite model value counts as a rejection.
@@ -166,25 +169,42 @@ def sqp_flat(
         phi0 = st.f + rho * _violation_1(st.g, st.h)
         D = jnp.dot(st.grad, d) - rho * _violation_1(st.g, st.h)
 
+        def merit_ok(x_t, alpha_t):
+            ft, gt, ht = values(x_t)
+            phi = ft + rho * _violation_1(gt, ht)
+            ok = jnp.isfinite(phi) & (phi <= phi0 + 1e-4 * alpha_t * jnp.minimum(D, 0.0) + 1e-14 * (1.0 + jnp.abs(phi0)))
+            return ok & jnp.all(jnp.isfinite(gt)) & jnp.all(jnp.isfinite(ht)), gt, ht
+
+        # full step; if rejected, one second-order correction (Maratos effect): with the QP's active rows
+        # A_c (equalities, inequalities with lambda > 0) and their values c at x + d,
+        # d_c = -A_c^T (A_c A_c^T)^{-1} c, tried at clip(x + d + d_c) before backtracking
+        x_full = st.x + d
+        ok_full, g_full, h_full = merit_ok(x_full, 1.0)
+        act = (lam > 0.0).astype(dtype)
+        A_c = jnp.concatenate([st.Jg * act[:, None], st.Jh])
+        c_c = jnp.concatenate([g_full * act, h_full])
+        pad = jnp.concatenate([1.0 - act, jnp.zeros(me, dtype)])
+        G = A_c @ A_c.T + jnp.diag(pad) + 1e-12 * jnp.eye(mi + me, dtype=dtype)
+        d_c = -A_c.T @ jnp.linalg.solve(G, c_c)
+        x_soc = jnp.clip(x_full + jnp.where(jnp.all(jnp.isfinite(d_c)), d_c, 0.0), lo, hi)
+        ok_soc, _, _ = merit_ok(x_soc, 1.0)
+        ok_soc = ok_soc & ~ok_full
+
         def ls_cond(c):
-            alpha, j, accepted, *_ = c
+            alpha, j, accepted = c
             return (~accepted) & (j < opts.max_backtracks)
 
         def ls_body(c):
-            alpha, j, accepted, fx, gx, hx = c
-            ft, gt, ht = values(st.x + alpha * d)
-            phi = ft + rho * _violation_1(gt, ht)
-            ok = jnp.isfinite(phi) & (phi <= phi0 + 1e-4 * alpha * jnp.minimum(D, 0.0) + 1e-14 * (1.0 + jnp.abs(phi0)))
-            ok = ok & jnp.all(jnp.isfinite(gt)) & jnp.all(jnp.isfinite(ht))
-            return (
-                jnp.where(ok, alpha, 0.5 * alpha), j + 1, ok,
-                jnp.where(ok, ft, fx), jnp.where(ok, gt, gx), jnp.where(ok, ht, hx),
-            )
+            alpha, j, accepted = c
+            ok, _, _ = merit_ok(st.x + alpha * d, alpha)
+            return jnp.where(ok, alpha, 0.5 * alpha), j + 1, ok
 
-        alpha, n_ls, accepted, _, _, _ = jax.lax.while_loop(
-            ls_cond, ls_body, (jnp.asarray(1.0, dtype), jnp.asarray(0), jnp.asarray(False), st.f, st.g, st.h)
+        alpha, n_ls, accepted = jax.lax.while_loop(
+            ls_cond, ls_body, (jnp.asarray(0.5, dtype), jnp.asarray(0), ok_full | ok_soc)
         )
-        step = jnp.where(accepted, alpha, 0.0) * d
+        alpha = jnp.where(ok_full | ok_soc, 1.0, alpha)
+        n_ls = n_ls + 2
+        step = jnp.where(ok_soc, x_soc - st.x, jnp.where(accepted, alpha, 0.0) * d)
         x_new = st.x + step
         f1, grad1, g1, Jg1, h1, Jh1 = first_order(x_new)
 
