@@ -236,7 +236,8 @@ class CalibrationProblem:
 
     # --- report -------------------------------------------------------------------------------
     def report(self, result: SolveResult, params: dict) -> list[dict]:
-        """Per case: the fields of the ``jturbo optimize --json`` case object (without ``case``)."""
+        """Per case: the fields of the ``jturbo optimize --json`` case object (without ``case``), plain
+        Python values (``json.dumps``-able); ``change_pct`` is None where the base objective is 0."""
         nb = len(params["f_scale"])
         full = {n: np.asarray(v).copy() for n, v in params["base"].items()}
         for c in self.controls:
@@ -270,7 +271,7 @@ class CalibrationProblem:
                 "reason": REASONS[code],
                 "objective_base": fb,
                 "objective_opt": fo,
-                "change_pct": 100.0 * (fo - fb) / abs(fb) if fb != 0 else float("nan"),
+                "change_pct": 100.0 * (fo - fb) / abs(fb) if fb != 0 else None,  # None: base objective 0
                 "controls_base": {c.name: float(params["base"][c.name][i]) for c in self.controls},
                 "controls_opt": {c.name: float(full[c.name][i]) for c in self.controls},
                 "constraints": cons,

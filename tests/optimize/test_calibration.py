@@ -10,6 +10,7 @@ lambda_IMEP = 2 k (1 + soi*) / 0.1.
 
 from __future__ import annotations
 
+import json
 import tomllib
 
 import numpy as np
@@ -82,6 +83,7 @@ def solved():
 def test_toy_study_matches_the_hand_optimum(solved):
     cal, k, base, params, result = solved
     cases = cal.report(result, params)
+    json.dumps(cases, allow_nan=False)  # the --json case objects: plain, finite values
     vgt = base["vgt"]
     egr_star = 1.05 * (base["egr"] + vgt / 2) - vgt / 2
     for i, case in enumerate(cases):
