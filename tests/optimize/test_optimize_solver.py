@@ -14,7 +14,9 @@ from hs_problems import (
     HS76_F, HS76_LAMBDA, HS76_START, HS76_X, HS76_Z_LO, central_gradient, circle_f, circle_h, hs35_f, hs35_g,
     hs71_f, hs71_g, hs71_h, hs71_truth, hs76_f, hs76_g,
 )
-from jturbo.optimize import Problem, SQPOptions, reason_text, solve, solve_batch, trimmed_history
+import jax
+
+from jturbo.optimize import Problem, SQPOptions, make_solver, reason_text, solve, solve_batch, trimmed_history
 
 HS71 = Problem(hs71_f, hs71_g, hs71_h, lower=1.0, upper=5.0)
 
@@ -90,6 +92,17 @@ def test_nonlinear_equality_circle():
     np.testing.assert_allclose(np.asarray(r.multipliers_equality), [CIRCLE_NU], atol=1e-4)
     assert np.asarray(r.multipliers_inequality).shape == (0,)
     assert not np.asarray(r.active_lower).any() and not np.asarray(r.active_upper).any()
+
+
+def test_make_solver_is_a_pure_function_to_jit_and_vmap():
+    """The kernel composes with the caller's own jax.jit(jax.vmap(...)); each lane converges on its own."""
+    prob = Problem(circle_f, equality=circle_h, lower=-5.0, upper=5.0)
+    run = jax.jit(jax.vmap(make_solver(prob, CIRCLE_START), in_axes=(0, None)))
+    starts = np.array([[1.0, 0.5], [-2.0, 0.3], [0.2, -1.5]])
+    r = run(starts, None)
+    assert np.all(np.asarray(r.converged))
+    np.testing.assert_allclose(np.asarray(r.solution), np.tile(CIRCLE_X, (3, 1)), atol=1e-6)
+    assert len(set(np.asarray(r.iterations).tolist())) > 1  # lanes stop at their own iteration counts
 
 
 def test_scaling_leaves_the_physical_answer_unchanged(hs71):
