@@ -89,6 +89,7 @@ nav:
       - Wastegate actuator: reference/actuator.md
       - Engine cycle: reference/engine.md
       - MVEM: reference/mvem.md
+      - Optimisation: reference/optimize.md
       - Lab: reference/lab.md
       - Fitting engine: reference/fitting.md
   - Topics:
@@ -97,6 +98,7 @@ nav:
       - Identification (Wiebe, actuator, control): identification.md
       - Multi-zone diesel cycle: engine_cycle.md
       - Mean value engine model: mvem.md
+      - Constrained optimisation: optimize.md
       - The fitting engine: fitting.md
       - Scaling batch fits out: scaling.md
   - Formats: formats.md
@@ -124,6 +126,7 @@ nav:
       - Engine cycle: notes/engine_cycle.md
       - MVEM / VEP4: notes/mvem_vep4.md
       - MVEM transients, loop, benchmark: notes/mvem.md
+      - Constrained optimiser: notes/optimize.md
       - Latency (2026-12-22): notes/2026-12-22-latency.md
       - Data copy: notes/data_copy.md
       - Wastegate Dahl refit: notes/wastegate_dahl_refit.md
