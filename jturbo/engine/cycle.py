@@ -27,6 +27,13 @@ thermodynamics, a few hundred ppm): NO from the equilibrium O, H, N2, NO of each
 (:mod:`jturbo.engine.equilibrium`, warm started from the previous step), updated after each step.
 Assumptions (not in the seed, documented): burned sub-zones hold complete-combustion products (dissociation
 enters only the NO rate); no mixing between burned sub-zones and the bulk; droplets at T_drop.
+Optional mixing of the unburned sub-zones (``CalibrationConstants.C_mix``, default 0 = off): without it a
+parcel that entrained too little air keeps its fuel vapour unburned to EVO while lean parcels keep their O2
+(measured: ~20 % of the fuel at lambda 1.45, docs/notes/engine_cycle.md); with it each unburned sub-zone
+exchanges its content with the mass-weighted mean of all unburned sub-zones at the turbulent rate
+``r_mix = C_mix eps/k`` (harmonically capped at one exchange per 1.5 deg like the other fast rates):
+``dn_i/dt = r_mix (w_i sum_j n_j - n_i)``, ``E_i = r_mix (w_i sum_j H_j - H_i)``, w_i = m_i / sum_j m_j
+(species, mass and enthalpy conserved; the zone masses unchanged).
 
 Integration: classical RK4 at a fixed crank-angle step (``CycleConfig.step_deg``; docs/notes/engine_cycle.md
 has the measurements), ``lax.scan``; every event (injection ramp, break-up, ignition) is a smooth function of
@@ -296,6 +303,14 @@ def _rhs(theta, s: _State, engine, calib, op, cfg, st: _Setup, T_guess):
     dn = dn.at[iu].add(-transfer).at[ib].add(transfer + r_f[:, None] * jnp.asarray(sp.FUEL_COMBUSTION_STOICH)[None, :])
     E = E.at[iu].add(-h_tr).at[ib].add(h_tr)
     dm_burn = jnp.sum(r_f) * sp.MOLAR_MASS[sp.I_FUEL]
+
+    # --- mixing between the unburned sub-zones (module docstring): each sends its content at the rate r_mix
+    # into a pool that is shared back in proportion to the zone masses (masses, species and enthalpy conserved)
+    r_mix = _harmonic_min(calib.C_mix * s.eps / s.k, 1.0 / tau_min + 0.0 * s.k)
+    w_u = mass_u / jnp.sum(mass_u)
+    H_u = jnp.sum(nu * h[iu], axis=1)
+    dn = dn.at[iu].add(r_mix * (w_u[:, None] * jnp.sum(nu, axis=0)[None, :] - nu))
+    E = E.at[iu].add(r_mix * (w_u * jnp.sum(H_u) - H_u))
 
     # --- wall heat (2.23)
     A = geo.wall_area(theta, g)

@@ -42,7 +42,8 @@ class CalibrationConstants(NamedTuple):
     beta_k, l_I_m turbulence at IVC (2.13)-(2.14); A_id ignition scale (2.15) [ms atm^1.02]; C4 turbulent
     time (2.20); A_f [1/s], A_o [1/s] soot (2.28)-(2.29); C_r radiation factor (2.23);
     heat_transfer_scale (multiplies the convective coefficient); k1_scale (Zeldovich k1+, 2.25);
-    T_drop_K droplet temperature (2.10).
+    T_drop_K droplet temperature (2.10); C_mix mixing between the unburned sub-zones of the parcels at
+    the rate C_mix eps/k (not in the seed; 0 = off, the seed's model; :mod:`jturbo.engine.cycle`).
     """
 
     C1: float = 3.0e-4
@@ -58,6 +59,7 @@ class CalibrationConstants(NamedTuple):
     heat_transfer_scale: float = 1.0
     k1_scale: float = 1.0
     T_drop_K: float = 550.0
+    C_mix: float = 0.0
 
 
 class OperatingPoint(NamedTuple):
