@@ -21,6 +21,11 @@ NO, soot; with a trace also the pegged measured pressure), ``pressure.png`` (p-t
 ``heat_release.png`` and ``zones.png``, through :mod:`jturbo.io.output_folder` (checked before the work,
 no folder on failure). Exit code 0; 1 if the calibration did not converge (results are still written);
 2 for bad input (one line, no traceback, no output folder).
+
+Compiled programs are kept in JAX's persistent cache (``$JTURBO_JAX_CACHE``, default ``~/.cache/jturbo/jax``,
+``off`` disables it; :func:`jturbo.cli.compare.enable_compilation_cache`): the first run compiles the cycle
+(about half a minute on an idle 2-core machine) and, with ``--calibrate``, its Jacobian inside the fit
+(several minutes); later runs load them.
 """
 
 from __future__ import annotations
@@ -91,6 +96,9 @@ def run(args) -> int:
             raise JturboError(f"cycle: {what} is required")
     if args.max_steps < 1:
         raise JturboError(f"cycle: --max-steps must be >= 1, got {args.max_steps}")
+    from jturbo.cli.compare import enable_compilation_cache
+
+    enable_compilation_cache()  # the cycle and the calibration compile for minutes; a second run loads them
     inputs = [args.engine, args.op, args.calibrate]
     with output_folder(Path(args.out), force=args.force, inputs=inputs, command=command_line()) as tmp:
         obj, extra, converged = _work(args, tmp)

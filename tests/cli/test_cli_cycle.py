@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from testpaths import SHARED_DATA
+from testpaths import REPO, SHARED_DATA
 
 from jturbo.cli import main
 from jturbo.cli.cycle import JSON_KEYS
@@ -20,8 +20,10 @@ ENGINE = HD / "engine.csv"
 
 def run_cli(argv):
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(["cycle", *[str(a) for a in argv]])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("JTURBO_JAX_CACHE", str(REPO / ".pytest_cache" / "jturbo-jax"))
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(["cycle", *[str(a) for a in argv]])
     return code, out.getvalue(), err.getvalue()
 
 
@@ -127,3 +129,24 @@ def test_existing_folder_is_not_overwritten(predicted, tmp_path):
     code, out, err = run_cli([ENGINE, "--soi", "-8", "--out", d])
     assert code == 2 and "jturbo: error:" in err
     assert (d / "keep.txt").read_text() == "x" and sorted(p.name for p in d.iterdir()) == ["keep.txt"]
+
+
+@pytest.mark.slow
+def test_calibrate_on_the_shared_trace(tmp_path):
+    """``--calibrate``: the shared engine file (no SOI, no injector) is enough; the calibration object has its
+    keys and meets acceptance 6; the CSV carries the pegged measured pressure; exit 0 iff converged.
+    (Shares the compiled fit with tests/engine/test_calibrate.py through the persistent cache.)"""
+    out = tmp_path / "cal"
+    code, stdout, err = run_cli([ENGINE, "--calibrate", HD / "pressure_trace.csv", "--max-steps", "20", "--out", out,
+                                 "--json"])
+    assert code in (0, 1), err
+    obj = json.loads(stdout)
+    c = obj["calibration"]
+    assert code == (0 if c["converged"] else 1)
+    assert set(c) == {"converged", "termination", "params", "std", "pressure_rmse_kPa", "pressure_rmse_pct_pmax",
+                      "p_max_error_pct", "ca50_error_deg", "imep_error_pct"}
+    assert c["pressure_rmse_pct_pmax"] <= 2.5 and abs(c["p_max_error_pct"]) <= 3.0
+    assert abs(c["ca50_error_deg"]) <= 1.5 and abs(c["imep_error_pct"]) <= 2.0
+    assert "soi (estimated by the calibration)" in obj["defaults_used"]
+    table = np.genfromtxt(out / "cycle.csv", delimiter=",", names=True)
+    assert "p_measured_pegged_bar" in table.dtype.names
