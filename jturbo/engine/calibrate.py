@@ -2,30 +2,45 @@
 
 Fitted vector (transformed space; the cycle runs on the physical values)::
 
-    z = (SOI_cmd [deg], ln C_a, ln C4, ln C2, ln h_scale, ln (p_IVC/bar), dp_peg [bar])
+    z = (SOI_cmd [deg], C4, h_scale, C_mix (bounded, below), ln (p_IVC/bar), dp_peg [bar])
 
 * ``SOI_cmd``: the commanded start of the (single, main) pulse; the shared traces do not give it. The
   ignition scale A_id is *not* fitted: with the pressure alone only the start of combustion
   SOI + delay is seen, so SOI and A_id are one direction of parameter space (A_id stays at Watson's 3.45).
-* ``C_a`` (entrainment, (2.8)): air available to the spray parcels, i.e. the mixing-controlled burn rate
-  and the fraction of the fuel that burns by EVO; ``C4`` (turbulent time, (2.20)): the burn rate once
-  mixed; ``C2`` (injection duration, (2.4)): how long fuel keeps entering, the length of the diffusion
-  burn. These three set the shape of the heat release. beta_k and l_I are not fitted: the turbulent
-  time is C4 k/eps, so they act through the same product as C4.
+* ``C4`` (turbulent time, (2.20)): the burn rate once mixed, i.e. the shape of the heat release.
+  beta_k and l_I are not fitted: the turbulent time is C4 k/eps, so they act through the same product.
+  C2 (injection duration, (2.4)) and C_a (entrainment, (2.8)) are *not* fitted (kept at ``calib``'s
+  values): with the pressure alone C2 trades against C4 (both set the burn duration) and C_a against
+  C_mix (both set the air the fuel meets); with all eight free the fit wandered between far-apart
+  solutions from nearly the same start (docs/notes/engine_cycle.md).
+* ``C_mix`` (mixing of the unburned sub-zones, :mod:`jturbo.engine.cycle`; not in the seed): without it
+  the fuel of rich parcels never meets the O2 left in lean ones (about 20 % of this trace's fuel stayed
+  unburned and the first fit, without C_mix, reached the pressure RMSE but missed the IMEP by -11.5 %:
+  docs/notes/engine_cycle.md); it sets how much of the fuel burns by EVO, i.e. the late heat release.
 * ``h_scale`` (heat-transfer scale of Woschni's coefficient, (2.23)): the expansion-stroke pressure
   and the compression curve. C_r (radiation) is kept: it acts on the same wall-heat term.
 * ``p_IVC`` and the pegging offset ``dp_peg`` (added to the measured pressure, which is relative:
   piezo transducers): the two are separable because p_IVC scales the model's compression curve while
   dp_peg shifts the measurement by a constant (polytropic pegging with the model's own polytrope).
 
-Positive constants are fitted as logarithms (positivity without bounds, relative steps, scale-free
-Jacobian columns). Residual: ``r_k = (p_model(theta_k) - (p_meas,k + dp_peg)) / p_scale`` on the measured
-samples between IVC and EVO (model pressure linearly interpolated from its grid to the samples), p_scale
-= the measured peak (so |r|/sqrt(m) is the RMSE as a fraction of p_max). Solver: the project's
-Levenberg-Marquardt (:func:`jturbo.fitting.levenberg_marquardt.lm_solve`), Jacobian by forward mode
+The tuning constants live in a physical range each (:data:`BOUNDS`, a box in log space through a sigmoid,
+``C = lo (hi/lo)^sigmoid(z)``: relative steps, positivity, and no escape into the saturated regions -
+a turbulent time or a wall heat going to 0, a mixing rate far beyond its cap - where the pressure no
+longer depends on them and the unbounded fit wandered: docs/notes/engine_cycle.md); p_IVC is fitted as
+its logarithm, SOI and the offset as they are.
+
+Residual: ``r_k = (p_model(theta_k) - (p_meas,k + dp_peg)) / p_scale`` on the m measured samples between
+IVC and EVO (model pressure linearly interpolated from its grid to the samples), p_scale = the measured
+peak (so |r|/sqrt(m) is the RMSE as a fraction of p_max), plus one row for the indicated work over the
+samples, ``sqrt(m) (W_model - W_meas) / |W_meas|`` (trapezoidal integral of p dV of both): a 1 % work
+error weighs like a 1 % RMS pressure error over the whole trace. Without it the fit matched the pressure
+to 0.45 % RMS but the IMEP only to +6 % (the low-pressure parts of the strokes carry much of the work but
+little of the RMSE: docs/notes/engine_cycle.md). Solver: the project's
+Levenberg-Marquardt (:func:`jturbo.fitting.levenberg_marquardt.lm_solve`, initial damping tau = 1e-3,
+Nielsen's value: cautious first steps), Jacobian by forward mode
 through the whole jit-compiled cycle. Standard errors: Gauss-Newton covariance s^2 (J^T J)^-1
-(:func:`jturbo.fitting.covariance.covariance_from_jacobian`) in z, mapped to the physical parameters by
-the delta method (sigma_C = C sigma_lnC).
+(:func:`jturbo.fitting.covariance.covariance_from_jacobian`) of the physical parameters (the z-Jacobian's
+columns divided by d phys/d z).
 
 Acceptance metrics (:func:`trace_metrics`, numpy, evaluated identically on the measured and predicted
 traces): pressure RMSE, p_max, gross closed-cycle IMEP (the integral of p dV from IVC to EVO / V_d) and
@@ -42,6 +57,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jturbo.combustion import geometry as geo
+from jturbo.combustion.heat_release import pv_work
 from jturbo.engine import submodels as sm
 from jturbo.engine.cycle import CycleResult, simulate_cycle
 from jturbo.engine.inputs import CalibrationConstants, CycleConfig, EngineSpec, InjectionPattern, OperatingPoint
@@ -51,8 +68,17 @@ from jturbo.fitting.covariance import covariance_from_jacobian
 from jturbo.fitting.levenberg_marquardt import LMOptions, lm_solve
 
 #: names of the fitted parameters in the physical space, in the order of z
-PARAMETERS = ("soi_deg", "C_a", "C4", "C2", "heat_transfer_scale", "p_ivc_bar", "pegging_offset_bar")
-_LOG = (False, True, True, True, True, True, False)
+PARAMETERS = ("soi_deg", "C4", "heat_transfer_scale", "C_mix", "p_ivc_bar", "pegging_offset_bar")
+#: physical range of the positive constants (log-space box, sigmoid transform); None = unbounded
+BOUNDS = {"C_a": (0.2, 5.0), "C4": (1e-3, 1.0), "C2": (0.3, 3.0), "heat_transfer_scale": (0.2, 3.0),
+          "C_mix": (0.01, 100.0)}
+_LOG = (False, True, True, True, True, False)
+_LO = np.array([BOUNDS.get(n, (1.0, 1.0))[0] for n in PARAMETERS])
+_HI = np.array([BOUNDS.get(n, (1.0, 1.0))[1] for n in PARAMETERS])
+_BOX = np.array([n in BOUNDS for n in PARAMETERS])
+I_SOI, I_PIVC, I_PEG = 0, 4, 5
+#: start value of C_mix (the cycle's default 0 means off, which has no logarithm): one exchange per k/eps
+C_MIX_START = 1.0
 
 
 class CalibrationTarget(NamedTuple):
@@ -87,38 +113,55 @@ class CalibrationResult(NamedTuple):
 
 
 def to_physical(z):
-    """z -> physical parameter vector (module docstring)."""
-    return jnp.where(jnp.asarray(_LOG), jnp.exp(z), z)
+    """z -> physical parameter vector (module docstring): ``lo (hi/lo)^sigmoid(z)`` for the bounded constants,
+    ``exp(z)`` for p_IVC, z for SOI and the pegging offset."""
+    box = _LO * (_HI / _LO) ** jax.nn.sigmoid(z)
+    return jnp.where(_BOX, box, jnp.where(jnp.asarray(_LOG), jnp.exp(z), z))
+
+
+def physical_derivative(z):
+    """d phys / d z per component (for the standard errors)."""
+    s = jax.nn.sigmoid(z)
+    return jnp.where(_BOX, to_physical(z) * np.log(_HI / _LO) * s * (1.0 - s),
+                     jnp.where(jnp.asarray(_LOG), jnp.exp(z), 1.0))
 
 
 def to_z(phys):
+    """Inverse of :func:`to_physical` (bounded values are first moved 0.1 % inside their range)."""
     phys = jnp.asarray(phys, float)
-    return jnp.where(jnp.asarray(_LOG), jnp.log(jnp.where(jnp.asarray(_LOG), phys, 1.0)), phys)
+    f = jnp.log(jnp.clip(phys, _LO * 1.001, _HI / 1.001) / _LO) / np.log(_HI / _LO)
+    box = jnp.log(f / (1.0 - f))
+    return jnp.where(_BOX, box, jnp.where(jnp.asarray(_LOG), jnp.log(jnp.where(jnp.asarray(_LOG), phys, 1.0)), phys))
 
 
 def apply_parameters(z, calib: CalibrationConstants, op: OperatingPoint, inj: InjectionPattern):
     """The cycle inputs with the fitted parameters z put in (the main pulse is pulse 0)."""
-    soi, C_a, C4, C2, hs, p_ivc_bar, _ = to_physical(z)
-    calib = calib._replace(C_a=C_a, C4=C4, C2=C2, heat_transfer_scale=hs)
+    soi, C4, hs, C_mix, p_ivc_bar, _ = to_physical(z)
+    calib = calib._replace(C4=C4, heat_transfer_scale=hs, C_mix=C_mix)
     op = op._replace(p_ivc_Pa=p_ivc_bar * 1e5)
     inj = inj._replace(soi_deg=jnp.asarray(inj.soi_deg, float).at[0].set(soi))
     return calib, op, inj
 
 
 def pressure_residual(z, args, cfg: CycleConfig = CycleConfig(n_pulses=1)):
-    """Scaled pressure residual (module docstring); ``args = (engine, calib, op, inj, target)``."""
+    """Scaled pressure residual and the work row (module docstring); ``args = (engine, calib, op, inj, target)``."""
     engine, calib, op, inj, target = args
     c, o, i = apply_parameters(z, calib, op, inj)
     r = simulate_cycle(engine, c, o, i, cfg)
     p_model = jnp.interp(target.theta_deg, r.theta_deg, r.p_Pa)
-    return (p_model - (target.p_meas_Pa + z[6] * 1e5)) / target.p_scale_Pa
+    p_meas = target.p_meas_Pa + z[I_PEG] * 1e5
+    r_p = (p_model - p_meas) / target.p_scale_Pa
+    V = geo.volume(target.theta_deg, engine.geometry)
+    w_model, w_meas = pv_work(p_model, V), pv_work(p_meas, V)
+    r_w = jnp.sqrt(r_p.shape[0]) * (w_model - w_meas) / jnp.abs(w_meas)
+    return jnp.concatenate([r_p, r_w[None]])
 
 
-@partial(jax.jit, static_argnames=("cfg", "max_steps"))
+@partial(jax.jit, static_argnames=("cfg",))
 def _fit(z0, engine, calib, op, inj, target, cfg, max_steps):
     args = (engine, calib, op, inj, target)
     fun = partial(pressure_residual, cfg=cfg)
-    st = lm_solve(fun, z0, args, LMOptions(max_steps=max_steps, rtol=1e-6, atol=1e-8, gtol=1e-6))
+    st = lm_solve(fun, z0, args, LMOptions(max_steps=max_steps, tau=1e-3, rtol=1e-6, atol=1e-8, gtol=1e-6))
     J, r = jax.jacfwd(lambda z: (fun(z, args),) * 2, has_aux=True)(st.x)
     return st, r, J
 
@@ -130,7 +173,7 @@ def start_values(theta_deg, p_meas_Pa, engine: EngineSpec, calib: CalibrationCon
     """Start vector z0 from the trace alone (no hand values): pegging offset and p_IVC from polytropic
     pegging (n = 1.35, -100...-60 deg, :func:`jturbo.combustion.pegging.peg_polytropic`); SOI = CA5 of the
     apparent heat release (taken as the start of combustion) minus the Watson delay (2.15) at the pegged pressure and the
-    mean gas temperature there, minus the hydraulic delay (2.3); the rest at ``calib``'s values."""
+    mean gas temperature there, minus the hydraulic delay (2.3); C_mix at ``calib.C_mix`` or :data:`C_MIX_START` when that is 0; the rest at ``calib``'s values."""
     from jturbo.combustion import geometry as geo
     from jturbo.combustion.pegging import peg_polytropic
 
@@ -146,7 +189,8 @@ def start_values(theta_deg, p_meas_Pa, engine: EngineSpec, calib: CalibrationCon
     T_soc = op.T_ivc_K * p_soc * V[1] / (p_ivc * V[0])
     delay_deg = float(sm.ignition_delay_s(p_soc, T_soc, calib.A_id)) * 6.0 * op.speed_rpm
     soi = soc - delay_deg - 6.0 * op.speed_rpm * float(calib.C1)
-    phys = np.array([soi, calib.C_a, calib.C4, calib.C2, calib.heat_transfer_scale, p_ivc / 1e5, peg / 1e5], float)
+    C_mix = float(calib.C_mix) if float(calib.C_mix) > 0 else C_MIX_START
+    phys = np.array([soi, calib.C4, calib.heat_transfer_scale, C_mix, p_ivc / 1e5, peg / 1e5], float)
     return np.asarray(to_z(phys))
 
 
@@ -218,13 +262,13 @@ def calibrate(engine: EngineSpec, calib: CalibrationConstants, op: OperatingPoin
     if code == termination.NONFINITE or not np.all(np.isfinite(np.asarray(r))):
         raise FitError(f"calibration failed: {termination.MESSAGES[termination.NONFINITE]}")
     z = np.asarray(st.x)
-    cov = covariance_from_jacobian(J, st.cost, r.shape[0])
     phys = np.asarray(to_physical(z))
-    dphys = np.where(np.asarray(_LOG), phys, 1.0)
-    std = np.asarray(cov.std) * dphys
+    # Gauss-Newton covariance of the physical parameters: Jacobian columns divided by d phys / d z
+    cov = covariance_from_jacobian(J / physical_derivative(jnp.asarray(z))[None, :], st.cost, r.shape[0])
+    std = np.asarray(cov.std)
     c, o, i = apply_parameters(jnp.asarray(z), calib, op, injection)
     res = simulate_cycle(engine, c, o, i, cfg)
-    p_peg = p + z[6] * 1e5
+    p_peg = p + z[I_PEG] * 1e5
     p_model = np.interp(th, np.asarray(res.theta_deg), np.asarray(res.p_Pa))
     metrics = compare_traces(th[m], p_peg[m], p_model[m], engine.geometry, op.theta_ivc_deg, op.theta_evo_deg)
     return CalibrationResult(bool(st.converged), termination.name(code), termination.MESSAGES[code], int(st.n_steps),
