@@ -58,9 +58,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared" / "data"
-DEFAULT_MAP = SHARED / "maps" / "canonical" / "gt35v_compressor.csv"
-WIEBE = SHARED / "engine" / "small_diesel_3396rpm_wiebepy"
+DATA = REPO / "data"  # the repository's copy of the shared data set (tools/sync_data.py)
+DEFAULT_MAP = DATA / "maps" / "canonical" / "gt35v_compressor.csv"
+WIEBE = DATA / "engine" / "small_diesel_3396rpm_wiebepy"
 
 TARGETS = {"ratio_fit_canova_warm": 1.0, "ratio_fit_canova_cold": 3.0, "ratio_fit_ellipse_warm": 2.0,
            "ratio_fit_mls_warm": 2.0, "wiebe_warm_s": 5.0, "ratio_actuator_warm": 0.2, "ratio_import": 1.5}
