@@ -72,6 +72,8 @@ nav:
       - "jturbo wiebe": guide/wiebe.md
       - "jturbo actuator": guide/actuator.md
       - "jturbo mvem": guide/mvem.md
+      - "jturbo cycle": guide/cycle.md
+      - "jturbo cache": guide/cache.md
       # a new command gets its page guide/<command>.md here, in the order of `jturbo --help`
       # (docs/development.md, "Adding a command's page")
       - Result folders, --force, interrupts: guide/result-folders.md
@@ -115,6 +117,7 @@ nav:
       - Wiebe identification: notebooks/wiebe_identification.ipynb
       - Wastegate actuator: notebooks/wastegate_actuator.ipynb
       - MVEM boost loop: notebooks/mvem_boost_loop.ipynb
+      - Multi-zone diesel cycle: notebooks/multizone_diesel.ipynb
   - Notes:
       - notes/index.md
       - MLS family: notes/compressor_mls.md
