@@ -37,13 +37,11 @@ from jturbo.actuator.control import (
     CONTROL_RATE_HZ,
     GainSchedule,
     PIDSettings,
-    bilinear,
-    reference_model_update,
+    controller_sample,
     fit_fopdt,
     inverse_actuator_pwm12,
     lambda_tuning,
     pid_init,
-    pid_update,
     schedule_lookup,
     voltage_compensate,
 )
@@ -263,18 +261,8 @@ def _loop(act_params, consts, bp, sched, p_ref, n_rpm, noise, t_v, volt_v, y0, p
         t0 = k * h
         u_volt = jnp.interp(t0, t_v, volt_v)
         y_meas = y[6] + w
-        gains, u_ff = schedule_lookup(sched, r, n)
-        if reference_model:
-            T = bilinear(sched.p_grid, sched.n_grid, sched.T, r, n)
-            L = bilinear(sched.p_grid, sched.n_grid, sched.L, r, n)
-            rm = reference_model_update(rm, r, T, L, h)
-            r_pid = rm[1]
-        else:
-            r_pid = r
-        # compensate is a traced flag (one compiled loop serves both cases)
-        u_max = jnp.where(compensate, jnp.minimum(100.0, 100.0 * u_volt / consts.voltage_ref_V), 100.0)
-        u, _, pid = pid_update(pid, gains, r_pid, y_meas, u_ff, settings._replace(u_max=u_max))
-        pwm = jnp.where(compensate, voltage_compensate(u, u_volt, consts.voltage_ref_V), jnp.clip(u, 0.0, 100.0))
+        u, pwm, r_pid, pid, rm = controller_sample(sched, settings, pid, rm, r, n, y_meas, u_volt,
+                                                   consts.voltage_ref_V, compensate, reference_model)
         inputs = HeldInputs(pwm, jnp.asarray(100e3), t_v, volt_v)
         sol = _plant_solve(act_params, consts, bp, inputs, n, y, t0, t0 + h, diffrax.SaveAt(t1=True), options,
                            4096)

@@ -256,3 +256,28 @@ def reference_model_update(rm, r, T, L, h=1.0 / CONTROL_RATE_HZ):
     r1 = r1 + h / (T + h) * (r - r1)
     r2 = r2 + h / (L + h) * (r1 - r2)
     return jnp.stack([r1, r2])
+
+
+def controller_sample(s: GainSchedule, settings: PIDSettings, pid: PIDState, rm, r, n_rpm, y_meas, supply_V,
+                      voltage_ref_V: float, compensate, reference_model: bool):
+    """One 80 Hz sample of the boost controller (thesis 4.5): gain-scheduled PID with static feed-forward
+    (:func:`schedule_lookup`), the reference model (:func:`reference_model_update`, when
+    ``reference_model``) between the set point ``r`` [kPa] and the PID, and the supply-voltage compensator
+    (4.12) when ``compensate`` (a traced flag: one compiled loop serves both cases; the PID output is then
+    limited to ``100 U / U_ref`` so the compensated PWM never saturates unseen).
+
+    Returns ``(u, pwm, r_pid, pid, rm)``: the PID output (PWM at 12 V) [%], the applied PWM [%], the
+    reference the PID saw [kPa] and the new PID and reference-model states.
+    """
+    gains, u_ff = schedule_lookup(s, r, n_rpm)
+    if reference_model:
+        T = bilinear(s.p_grid, s.n_grid, s.T, r, n_rpm)
+        L = bilinear(s.p_grid, s.n_grid, s.L, r, n_rpm)
+        rm = reference_model_update(rm, r, T, L, settings.h)
+        r_pid = rm[1]
+    else:
+        r_pid = r
+    u_max = jnp.where(compensate, jnp.minimum(100.0, 100.0 * supply_V / voltage_ref_V), 100.0)
+    u, _, pid = pid_update(pid, gains, r_pid, y_meas, u_ff, settings._replace(u_max=u_max))
+    pwm = jnp.where(compensate, voltage_compensate(u, supply_V, voltage_ref_V), jnp.clip(u, 0.0, 100.0))
+    return u, pwm, r_pid, pid, rm

@@ -41,13 +41,11 @@ from jturbo.actuator.control import (
     CONTROL_RATE_HZ,
     GainSchedule,
     PIDSettings,
-    bilinear,
+    controller_sample,
     fit_fopdt,
     inverse_actuator_pwm12,
     lambda_tuning,
     pid_init,
-    pid_update,
-    reference_model_update,
     schedule_lookup,
     voltage_compensate,
 )
@@ -334,18 +332,8 @@ def _compiled_loop(plant: CoupledPlant, settings: PIDSettings, options: LoopOpti
             t0 = k * h
             u_volt = jnp.interp(t0, t_v, volt_v)
             y_meas = plant.boost_kPa(y) + w
-            gains, u_ff = schedule_lookup(sched, r, n)
-            if reference_model:
-                T = bilinear(sched.p_grid, sched.n_grid, sched.T, r, n)
-                L = bilinear(sched.p_grid, sched.n_grid, sched.L, r, n)
-                rm = reference_model_update(rm, r, T, L, h)
-                r_pid = rm[1]
-            else:
-                r_pid = r
-            u_max = jnp.where(compensate, jnp.minimum(100.0, 100.0 * u_volt / plant.consts.voltage_ref_V), 100.0)
-            u, _, pid = pid_update(pid, gains, r_pid, y_meas, u_ff, settings._replace(u_max=u_max))
-            pwm = jnp.where(compensate, voltage_compensate(u, u_volt, plant.consts.voltage_ref_V),
-                            jnp.clip(u, 0.0, 100.0))
+            u, pwm, r_pid, pid, rm = controller_sample(sched, settings, pid, rm, r, n, y_meas, u_volt,
+                                                       plant.consts.voltage_ref_V, compensate, reference_model)
             act_in = ActuatorInputs(pwm, pwm, t0, p_amb, t_v, volt_v)
             u_m = _mvem_inputs(plant, throttle_deg, n, lam)
             sol = _solve(plant, (params, act_params, u_m, act_in), y, t0, t0 + h, diffrax.SaveAt(t1=True), options,
