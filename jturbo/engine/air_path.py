@@ -14,7 +14,7 @@ engine codes: ``flow`` [-], ``speed`` [-]); efficiency may be multiplied by ``ef
 - compressor (spec 01 (1.10)-(1.11)): ``T_out = T_in (1 + (Pi^((k-1)/k) - 1)/eta_c)``, ``P_c = W cp (T_out - T_in)``;
   its residual is the map's relative mismatch: Model II ``Pi_map(N, W)/Pi - 1``, Model I ``W_map(N, Pi)/W - 1``.
 - turbine (spec 01 (1.12)): ``W_t = W_corr(N_corr, beta, xi) (p_in/p_ref)/sqrt(T_in/T_ref)`` with
-  ``beta = p_in/p_out`` (smoothly held >= 1), ``P_t = W_t cp eta_t T_in (1 - beta^(-(k-1)/k))``,
+  ``beta = p_in/p_out`` (smoothly held >= 1 within ``BETA_EPS``), ``P_t = W_t cp eta_t T_in (1 - beta^(-(k-1)/k))``,
   ``T_out = T_in (1 - eta_t (1 - beta^(-(k-1)/k)))``; the VGT position xi goes to fits of several vane
   positions (``vgt_nozzle``-type), fixed-geometry fits ignore it.
 - wastegate: an orifice in parallel to the turbine, spec (4.3) with the regularised flow function of
@@ -44,6 +44,8 @@ from jturbo.thermo.flow import orifice_mass_flow_regularized
 
 #: efficiency is held in this band (a fitted family far outside its map can return nonsense)
 ETA_MIN, ETA_MAX = 0.2, 0.95
+#: width of the smooth hold beta >= 1 of the turbine expansion ratio (bias < 1e-12 for beta - 1 > 1e-3)
+BETA_EPS = 1e-6
 #: codes of :meth:`outside` (bit flags)
 BELOW_SPEED, ABOVE_SPEED, BELOW_RANGE, ABOVE_RANGE = 1, 2, 4, 8
 
@@ -177,7 +179,7 @@ class FittedTurbine:
         sc = self.scaling if scaling is None else scaling
         th = T_in / self.T_ref
         n_map = N_rpm / jnp.sqrt(th) / self.rpm_per_unit / sc.speed
-        beta = 1.0 + 0.5 * ((p_in / p_out - 1.0) + jnp.sqrt((p_in / p_out - 1.0) ** 2 + 1e-6))
+        beta = 1.0 + 0.5 * ((p_in / p_out - 1.0) + jnp.sqrt((p_in / p_out - 1.0) ** 2 + BETA_EPS**2))
         v = vane if self.vgt else None
         w_corr = self.fit.predict_mass_flow(n_map, beta, v) * sc.flow
         W = w_corr * (p_in / self.p_ref) / jnp.sqrt(th)
