@@ -17,7 +17,7 @@ import engine_setup as es
 from jturbo.engine.cylinder import Controls
 
 OUTPUTS = ("bsfc_g_kWh", "torque_Nm", "boost_Pa", "T_turbine_out_K")
-FD_BATCH = 24
+FD_BATCH = es.BATCH  # the batch size of the other tests: one compiled solve per model
 
 
 def _outputs(model):
