@@ -27,7 +27,7 @@ from jturbo import __version__
 from jturbo.errors import JturboError
 
 #: command modules, in the order ``jturbo --help`` lists them
-_COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator", "import", "mvem")
+_COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator", "import", "mvem", "engine")
 #: command -> module name, where the command is a Python keyword
 _MODULES = {"import": "import_"}
 

@@ -1,0 +1,269 @@
+"""``jturbo engine ENGINE.csv --compressor MAP --turbine MAP [--family-c NAME] [--family-t NAME]
+[--speed RPM[,RPM...]] [--fuel MG[,MG...] | --torque NM[,NM...]] [--scale-c FLOW,SPEED] [--scale-t FLOW,SPEED]
+--out DIR [--json]``: steady operating points of a turbocharged diesel (issue 21, spec 06 §6.1).
+
+The engine file (:func:`jturbo.io.traces.read_engine`) gives the geometry, ``n_cylinders``, IVC/EVO and the
+fuel LHV; the cylinder is the double-Wiebe diesel of :mod:`jturbo.engine.wiebe_cylinder` with Chen-Flynn
+friction; the compressor and turbine maps are fitted with the named families (defaults canova /
+canova_turbine) and scaled to the engine by :func:`jturbo.engine.scaling.auto_scaling` unless
+``--scale-c``/``--scale-t`` are given (the factors used are reported). Without ``--speed``/``--fuel``/
+``--torque`` the point of the engine file (``engine_speed``, ``fuel_mass_per_cycle_per_cylinder``) is solved;
+with lists, the grid speed x load in one vmapped call. ``--torque``: the fuel for each torque is found from a
+vmapped fuel sweep (interpolated, then solved at it); a torque outside the sweep is a flagged point.
+
+``--json`` prints one object ``{"points": [...], "scaling": {...}, "families": {...}}``, one point object
+with ``speed_rpm``, ``load`` (as given: fuel mg or torque Nm), ``load_kind``, ``converged``, ``reason``,
+``boost_bar``, ``p_exhaust_bar``, ``turbo_rpm``, ``air_flow_kg_s``, ``torque_Nm``, ``bsfc_g_kWh``,
+``T_turbine_in_K``, ``T_turbine_out_K``, ``compressor_extrapolated``, ``turbine_extrapolated``,
+``compressor_where``, ``turbine_where``, ``max_balance_residual`` (null values where not converged).
+
+``--out DIR`` receives ``result.json``, ``points.csv``, ``compressor_map.png`` (map points, the family's
+speed lines including extrapolated ones below the map, the operating points) and ``turbine_map.png``, through
+:mod:`jturbo.io.output_folder` (complete or nothing). Exit code 0; 1 if a point did not converge (results are
+still written); 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jturbo.errors import JturboError
+
+EXIT_NOT_CONVERGED = 1
+POINT_KEYS = ("speed_rpm", "load", "load_kind", "converged", "reason", "boost_bar", "p_exhaust_bar", "turbo_rpm",
+              "air_flow_kg_s", "torque_Nm", "bsfc_g_kWh", "T_turbine_in_K", "T_turbine_out_K",
+              "compressor_extrapolated", "turbine_extrapolated", "compressor_where", "turbine_where",
+              "max_balance_residual")
+#: fuel sweep for --torque, as fractions of the engine file's fuel mass (or of 100 mg without one)
+TORQUE_SWEEP = np.linspace(0.1, 1.6, 16)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "engine", help="steady operating points of a turbocharged engine with fitted maps",
+        description="Solve the steady operating point(s) of a turbocharged diesel (cylinder, open-valve cycle, "
+                    "fitted compressor and turbine, shaft balance). Exit 0, 1 if a point did not converge, "
+                    "2 for bad input.")
+    p.add_argument("engine", nargs="?", metavar="ENGINE.csv", help="engine file (quantity,unit,value rows)")
+    p.add_argument("--compressor", metavar="MAP", help="compressor map file, required")
+    p.add_argument("--turbine", metavar="MAP", help="turbine map file, required")
+    p.add_argument("--family-c", default="canova", metavar="NAME", help="compressor family (default canova)")
+    p.add_argument("--family-t", default="canova_turbine", metavar="NAME",
+                   help="turbine family (default canova_turbine)")
+    p.add_argument("--speed", metavar="RPM[,RPM...]", help="engine speeds (default: the engine file's)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--fuel", metavar="MG[,MG...]", help="fuel per cylinder and cycle [mg] (default: the file's)")
+    g.add_argument("--torque", metavar="NM[,NM...]", help="brake torques [N m] (the fuel is found)")
+    p.add_argument("--timing", type=float, default=-8.0, help="start of injection [deg ATDC] (default -8)")
+    p.add_argument("--egr", type=float, default=0.0, help="EGR mass fraction of the charge (default 0)")
+    p.add_argument("--vgt", type=float, default=1.0, help="VGT position for a VGT turbine fit (default 1)")
+    p.add_argument("--wastegate", type=float, default=0.0, help="wastegate opening 0..1 (default 0, closed)")
+    p.add_argument("--scale-c", metavar="FLOW,SPEED", help="compressor map scale factors (default: automatic)")
+    p.add_argument("--scale-t", metavar="FLOW,SPEED", help="turbine map scale factors (default: automatic)")
+    p.add_argument("--out", metavar="DIR", help="folder for result.json, points.csv and figures, required")
+    p.add_argument("--force", action="store_true",
+                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
+    p.set_defaults(handler=run)
+
+
+def _floats(text, what, positive=True):
+    try:
+        v = [float(x) for x in str(text).split(",") if x.strip() != ""]
+    except ValueError:
+        raise JturboError(f"{what}: expected comma-separated numbers, got {text!r}") from None
+    if not v:
+        raise JturboError(f"{what}: no numbers in {text!r}")
+    if positive and any(not (x > 0 and np.isfinite(x)) for x in v):
+        raise JturboError(f"{what}: every value must be positive, got {text!r}")
+    return np.asarray(v)
+
+
+def _scaling(text, what):
+    from jturbo.engine.air_path import MapScaling
+
+    if text is None:
+        return None
+    v = _floats(text, what)
+    if v.size != 2:
+        raise JturboError(f"{what}: expected FLOW,SPEED (two numbers), got {text!r}")
+    return MapScaling(float(v[0]), float(v[1]))
+
+
+def _say():
+    t0 = time.perf_counter()
+    return lambda msg: print(f"engine [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def run(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    for value, what in ((args.engine, "ENGINE.csv"), (args.compressor, "--compressor MAP"),
+                        (args.turbine, "--turbine MAP"), (args.out, "--out DIR")):
+        if not value:
+            raise JturboError(f"engine: {what} is required")
+    from jturbo.cli._common import command_line
+    from jturbo.io.output_folder import output_folder
+
+    with output_folder(Path(args.out), force=args.force, inputs=[args.engine, args.compressor, args.turbine],
+                       command=command_line()) as tmp:
+        obj = _solve(args, tmp)
+    if args.json:
+        print(json.dumps(obj))
+    else:
+        for p in obj["points"]:
+            state = "ok" if p["converged"] else f"NOT CONVERGED: {p['reason']}"
+            print(f"{p['speed_rpm']:7.0f} rpm  {p['load_kind']} {p['load']:8.2f}  boost {p['boost_bar']} bar  "
+                  f"torque {p['torque_Nm']} N m  BSFC {p['bsfc_g_kWh']} g/kWh  {state}")
+        print(f"scaling: {obj['scaling']}; results in {args.out}")
+    return 0 if all(p["converged"] for p in obj["points"]) else EXIT_NOT_CONVERGED
+
+
+def _solve(args, out: Path) -> dict:
+    import jturbo
+    from jturbo.engine.air_path import AirPath, FittedCompressor, FittedTurbine
+    from jturbo.engine.cylinder import Controls, engine_config
+    from jturbo.engine.operating_point import OperatingPointModel
+    from jturbo.engine.scaling import auto_scaling
+    from jturbo.engine.wiebe_cylinder import DieselDoubleWiebe
+    from jturbo.io.traces import read_engine
+
+    say = _say()
+    geometry, op = read_engine(args.engine)
+    engine = engine_config(geometry, op, path=args.engine)
+    mc, mt = jturbo.read_map(args.compressor), jturbo.read_map(args.turbine)
+    if mc.kind != "compressor":
+        raise JturboError(f"--compressor {args.compressor}: this is a {mc.kind} map (a turbine map given as compressor?)")
+    if mt.kind != "turbine":
+        raise JturboError(f"--turbine {args.turbine}: this is a {mt.kind} map (a compressor map given as turbine?)")
+    speeds = _floats(args.speed, "--speed") if args.speed else None
+    if speeds is None:
+        if op.speed_rpm is None:
+            raise JturboError(f"{args.engine}: no engine_speed in the engine file: give --speed")
+        speeds = np.asarray([op.speed_rpm])
+    fuel_file = None if op.fuel_mass_kg is None else op.fuel_mass_kg * 1e6
+    if args.torque:
+        loads, kind = _floats(args.torque, "--torque"), "torque_Nm"
+    else:
+        loads, kind = (_floats(args.fuel, "--fuel") if args.fuel else None), "fuel_mg"
+        if loads is None:
+            if fuel_file is None:
+                raise JturboError(f"{args.engine}: no fuel_mass_per_cycle_per_cylinder in the engine file: give "
+                                  "--fuel or --torque")
+            loads = np.asarray([fuel_file])
+    for v, what, lo, hi in ((args.egr, "--egr", 0.0, 0.9), (args.vgt, "--vgt", 0.0, 1.0),
+                            (args.wastegate, "--wastegate", 0.0, 1.0)):
+        if not lo <= v <= hi:
+            raise JturboError(f"{what} must lie in [{lo}, {hi}], got {v}")
+    sc_c, sc_t = _scaling(args.scale_c, "--scale-c"), _scaling(args.scale_t, "--scale-t")
+    say(f"fitting {args.family_c} to {args.compressor} and {args.family_t} to {args.turbine}")
+    fc, ft = jturbo.fit(mc, family=args.family_c), jturbo.fit(mt, family=args.family_t)
+    air = AirPath()
+    auto = auto_scaling(engine, float(speeds[0]), fc, mc, ft, mt, p_intake_Pa=op.intake_pressure_Pa, air=air)
+    chosen = {"compressor": {"flow": (sc_c or auto[0]).flow, "speed": (sc_c or auto[0]).speed,
+                             "source": "given" if sc_c else "automatic"},
+              "turbine": {"flow": (sc_t or auto[1]).flow, "speed": (sc_t or auto[1]).speed,
+                          "source": "given" if sc_t else "automatic"}}
+    model = OperatingPointModel(engine, DieselDoubleWiebe(), FittedCompressor(fc, mc, sc_c or auto[0]),
+                                FittedTurbine(ft, mt, sc_t or auto[1]), air)
+    S, L = (a.ravel() for a in np.meshgrid(speeds, loads, indexing="ij"))
+
+    def controls(fuel):
+        return Controls(fuel_mg=fuel, timing_deg=args.timing, egr_rate=args.egr, vgt=args.vgt,
+                        wastegate=args.wastegate)
+
+    say(f"solving {S.size} point(s) (compiling the first call)")
+    unreachable = np.zeros(S.size, bool)
+    if kind == "torque_Nm":
+        base = fuel_file or 100.0
+        sweep = base * TORQUE_SWEEP
+        Ss = np.repeat(speeds, sweep.size)
+        r0 = model.solve(controls(np.tile(sweep, speeds.size)), Ss)
+        tq = r0.values["torque_Nm"].reshape(speeds.size, sweep.size)
+        fuel = np.empty(S.size)
+        for k, (s, t) in enumerate(zip(S, L)):
+            row = tq[int(np.argmin(np.abs(speeds - s)))]
+            good = np.isfinite(row)
+            if good.sum() < 2 or not (row[good].min() <= t <= row[good].max()):
+                unreachable[k] = True
+                fuel[k] = base
+            else:
+                fuel[k] = float(np.interp(t, row[good], sweep[good]))
+    else:
+        fuel = L
+    r = model.solve(controls(fuel), S)
+    say("writing results")
+    points = []
+    v = r.values
+
+    def num(x, scale=1.0):
+        return None if not np.isfinite(x) else float(x) * scale
+
+    for k in range(S.size):
+        conv = bool(r.converged[k]) and not unreachable[k]
+        reason = r.reason[k] if not unreachable[k] else (
+            f"torque {L[k]:g} N m is outside what the fuel sweep {TORQUE_SWEEP[0]:g}..{TORQUE_SWEEP[-1]:g} x "
+            f"{fuel_file or 100.0:g} mg reaches at {S[k]:g} rpm")
+        ok = 1.0 if conv else np.nan
+        points.append({
+            "speed_rpm": float(S[k]), "load": float(L[k]), "load_kind": kind, "converged": conv, "reason": reason,
+            "boost_bar": num(v["boost_Pa"][k] * ok, 1e-5), "p_exhaust_bar": num(v["p_exhaust_Pa"][k] * ok, 1e-5),
+            "turbo_rpm": num(v["turbo_rpm"][k] * ok), "air_flow_kg_s": num(v["air_flow_kg_s"][k] * ok),
+            "torque_Nm": num(v["torque_Nm"][k] * ok), "bsfc_g_kWh": num(v["bsfc_g_kWh"][k] * ok),
+            "T_turbine_in_K": num(v["T_turbine_in_K"][k] * ok), "T_turbine_out_K": num(v["T_turbine_out_K"][k] * ok),
+            "fuel_mg": float(fuel[k]),
+            "compressor_extrapolated": bool(r.compressor_extrapolated[k]),
+            "turbine_extrapolated": bool(r.turbine_extrapolated[k]),
+            "compressor_where": r.where("compressor", k), "turbine_where": r.where("turbine", k),
+            "max_balance_residual": num(v["max_balance_residual"][k])})
+    obj = {"points": points, "scaling": chosen, "families": {"compressor": args.family_c, "turbine": args.family_t}}
+    (out / "result.json").write_text(json.dumps(obj, indent=2) + "\n")
+    cols = [k for k in points[0] if k not in ("reason", "compressor_where", "turbine_where")]
+    lines = [",".join(cols)] + [",".join("" if p[c] is None else str(p[c]) for c in cols) for p in points]
+    (out / "points.csv").write_text("\n".join(lines) + "\n")
+    _figures(out, model, r, mc, mt, fc)
+    return obj
+
+
+def _figures(out, model, r, mc, mt, fc):
+    import matplotlib.pyplot as plt
+
+    comp, turb, air = model.compressor, model.turbine, model.air
+    v, ok = r.raw, r.converged
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot(mc.mass_flow, mc.ratio, "k.", label="map points")
+    speeds = np.concatenate([0.5 * mc.line_speeds[:1], 0.75 * mc.line_speeds[:1], mc.line_speeds])
+    for s in speeds:
+        try:
+            line = fc.speed_line(float(s), n=40)
+        except JturboError:
+            continue
+        style = "--" if s < mc.line_speeds[0] else "-"
+        ax.plot(line["mass_flow"] * comp.scaling.flow, line["pressure_ratio"], style, color="0.6", lw=0.8)
+    n_map, w_map = comp.map_coordinates(v["air_flow_kg_s"], air.p_amb_Pa, air.T_amb_K, v["turbo_rpm"])
+    pr = v["p_compressor_out_Pa"] / air.p_amb_Pa
+    ax.plot(np.asarray(w_map)[ok] * comp.scaling.flow, pr[ok], "ro-", label="engine operating points")
+    ax.set_xlabel("corrected mass flow (engine side) [kg/s]")
+    ax.set_ylabel("pressure ratio [-]")
+    ax.set_title(f"compressor ({comp.name}; dashed: extrapolated below the map)")
+    ax.legend()
+    fig.savefig(out / "compressor_map.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot(mt.ratio, mt.mass_flow, "k.", label="map points")
+    th = v["T_turbine_in_K"] / turb.T_ref
+    beta = v["p_exhaust_Pa"] / v["p_turbine_out_Pa"]
+    w_corr = v["turbine_flow_kg_s"] * np.sqrt(th) / (v["p_exhaust_Pa"] / turb.p_ref) / turb.scaling.flow
+    ax.plot(beta[ok], w_corr[ok], "ro-", label="engine operating points")
+    ax.set_xlabel("expansion ratio [-]")
+    ax.set_ylabel("corrected flow (map units)")
+    ax.set_title(f"turbine ({turb.name})")
+    ax.legend()
+    fig.savefig(out / "turbine_map.png", dpi=110)
+    plt.close(fig)
