@@ -11,7 +11,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 import engine_setup as es
 from jturbo.engine.cylinder import Controls
