@@ -15,6 +15,7 @@ import pytest
 import engine_setup as es
 from jturbo import thermo
 from jturbo.combustion import geometry as geo
+from jturbo.engine.air_path import ETA_MAX, ETA_MIN
 from jturbo.engine.cylinder import Controls
 from jturbo.thermo.flow import orifice_mass_flow_regularized
 
@@ -56,7 +57,8 @@ def test_mass_and_shaft_balances_close_independently(grid):
     w_map = W_cyl * np.sqrt(th) / (air.p_amb_Pa / fcomp.scales.p_ref_Pa) / es.COMPRESSOR_SCALING.flow
     Pi = v["p_compressor_out_Pa"] / air.p_amb_Pa
     assert np.max(np.abs(fcomp.predict_pressure_ratio(n_map[ok], w_map[ok]) / Pi[ok] - 1)) < 1e-8
-    eta_c = fcomp.predict_efficiency(n_map[ok], w_map[ok])
+    # the model holds efficiencies in [ETA_MIN, ETA_MAX] (far below the map a fit's efficiency can be anything)
+    eta_c = np.clip(fcomp.predict_efficiency(n_map[ok], w_map[ok]), ETA_MIN, ETA_MAX)
     # turbine + wastegate pass the exhaust (air + injected fuel, no EGR here)
     Tt, pe, pto = v["T_turbine_in_K"][ok], v["p_exhaust_Pa"][ok], v["p_turbine_out_Pa"][ok]
     tht = Tt / fturb.scales.T_ref_K
@@ -69,7 +71,7 @@ def test_mass_and_shaft_balances_close_independently(grid):
     # shaft: eta_m P_t = P_c with the maps' efficiencies
     k_a, k_e = thermo.AIR.k, thermo.EXHAUST.k
     P_c = W_cyl[ok] * thermo.AIR.cp * air.T_amb_K * (Pi[ok] ** ((k_a - 1) / k_a) - 1) / eta_c
-    eta_t = fturb.predict_efficiency(nt, beta)
+    eta_t = np.clip(fturb.predict_efficiency(nt, beta), ETA_MIN, ETA_MAX)
     P_t = W_t * thermo.EXHAUST.cp * eta_t * Tt * (1 - beta ** (-(k_e - 1) / k_e))
     assert np.max(np.abs(air.eta_mech * P_t / P_c - 1)) < 1e-8
 
