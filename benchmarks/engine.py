@@ -27,7 +27,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "engine_point")]
 
 
-def numpy_residuals(model, y, fuel_mg, timing, speed):
+def numpy_residuals(y, model, fuel_mg, timing, speed):
     """The residuals of :meth:`OperatingPointModel.evaluate` for a diesel without EGR/wastegate, in NumPy."""
     from jturbo import thermo
     from jturbo.combustion import geometry as geo
