@@ -84,9 +84,10 @@ class OperatingPointModel:
         """(compressor, turbine) :class:`~jturbo.engine.air_path.MapScaling` stored in the components."""
         return self.compressor.scaling, self.turbine.scaling
 
-    def evaluate(self, y, controls: Controls, speed_rpm, scalings=None):
+    def evaluate(self, y, controls: Controls, speed_rpm, scalings=None, cylinder_result=None):
         """(residuals (5,), outputs dict) at log-unknowns ``y`` (module docstring); ``scalings`` (compressor,
-        turbine) map scale factors, default :meth:`scalings` (pass them as arrays to tune or differentiate)."""
+        turbine) map scale factors, default :meth:`scalings` (pass them as arrays to tune or differentiate);
+        ``cylinder_result``: the closed cycle at these p_im, T_IVC, x_r if already computed (the start scan)."""
         sc_c, sc_t = self.scalings() if scalings is None else scalings
         e, air = self.engine, self.air
         N_tc, p_im, p_em, T_ivc, x_r = (jnp.exp(y[i]) for i in range(5))
@@ -97,7 +98,7 @@ class OperatingPointModel:
         W_ch = m_f * per_s
         W_egr = egr * W_ch
         ivc = IVCState(p_im, T_ivc, x_r, egr)
-        cyl = self.cylinder(e, ivc, controls, speed_rpm)
+        cyl = self.cylinder(e, ivc, controls, speed_rpm) if cylinder_result is None else cylinder_result
         if self.cylinder.fuel_in_charge:
             afr = controls.lambda_ * e.afr_stoich
             W_air = (1.0 - egr) * W_ch * afr / (1.0 + afr)
@@ -170,21 +171,26 @@ class OperatingPointModel:
         T0, xr0 = air.T_coolant_K + 25.0, 0.03
         scalings = self.scalings() if scalings is None else scalings
 
-        def one(pb_ratio, pe_ratio):
+        def per_boost(pb_ratio):
             p_im = air.p_amb_Pa * pb_ratio
-            p_em = p_im * pe_ratio
             W_air = (1.0 - controls.egr_rate) * p_im * self.V_ivc / (self.engine.R * T0) * (1 - xr0) \
                 * self.engine.n_cylinders * speed_rpm / 120.0
             p_c = p_im + air.intercooler_loss(W_air, p_im)
             N = self._turbo_speed_for(W_air, p_c, air.T_amb_K, air.p_amb_Pa, scalings[0])
-            y = jnp.log(jnp.stack([N, p_im, p_em, jnp.asarray(T0), jnp.asarray(xr0)]))
-            r = self.evaluate(y, controls, speed_rpm, scalings)[0]
-            cost = r[1] ** 2 + r[2] ** 2 + r[0] ** 2
-            return jnp.where(jnp.isfinite(cost), cost, jnp.inf), y
+            # the closed cycle does not depend on the exhaust pressure: once per boost candidate
+            cyl = self.cylinder(self.engine, IVCState(p_im, jnp.asarray(T0), jnp.asarray(xr0), controls.egr_rate),
+                                controls, speed_rpm)
 
-        pb, pe = np.meshgrid(GUESS_BOOST, GUESS_EXHAUST, indexing="ij")
-        cost, ys = jax.vmap(one)(jnp.asarray(pb.ravel()), jnp.asarray(pe.ravel()))
-        return ys[jnp.argmin(cost)]
+            def per_exhaust(pe_ratio):
+                y = jnp.log(jnp.stack([N, p_im, p_im * pe_ratio, jnp.asarray(T0), jnp.asarray(xr0)]))
+                r = self.evaluate(y, controls, speed_rpm, scalings, cylinder_result=cyl)[0]
+                cost = r[1] ** 2 + r[2] ** 2 + r[0] ** 2
+                return jnp.where(jnp.isfinite(cost), cost, jnp.inf), y
+
+            return jax.vmap(per_exhaust)(jnp.asarray(GUESS_EXHAUST))
+
+        cost, ys = jax.vmap(per_boost)(jnp.asarray(GUESS_BOOST))
+        return ys.reshape(-1, 5)[jnp.argmin(cost.ravel())]
 
     # ---- solve ---------------------------------------------------------------------------------------
     def solve_one(self, controls: Controls, speed_rpm, scalings=None):
