@@ -73,6 +73,7 @@ nav:
       - "jturbo actuator": guide/actuator.md
       - "jturbo mvem": guide/mvem.md
       - "jturbo cycle": guide/cycle.md
+      - "jturbo engine": guide/engine.md
       - "jturbo cache": guide/cache.md
       # a new command gets its page guide/<command>.md here, in the order of `jturbo --help`
       # (docs/development.md, "Adding a command's page")
@@ -99,6 +100,7 @@ nav:
       - Grey-box accuracy on the canonical maps: compressor_greybox_accuracy.md
       - Identification (Wiebe, actuator, control): identification.md
       - Multi-zone diesel cycle: engine_cycle.md
+      - Engine operating point: engine_point.md
       - Mean value engine model: mvem.md
       - Constrained optimisation: optimize.md
       - The fitting engine: fitting.md
@@ -127,6 +129,7 @@ nav:
       - Lab degenerate statuses: notes/lab_degenerate_statuses.md
       - Fit memory: notes/fit_memory.md
       - Engine cycle: notes/engine_cycle.md
+      - Engine operating point: notes/engine_point.md
       - MVEM / VEP4: notes/mvem_vep4.md
       - MVEM transients, loop, benchmark: notes/mvem.md
       - Constrained optimiser: notes/optimize.md
