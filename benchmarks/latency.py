@@ -20,7 +20,7 @@ Cases:
   efficiency law, c0 = 0) as ``jturbo fit --family canova``; it reaches the same in-map errors (both
   are printed);
 - ``info``, ``fit_canova``, ``fit_ellipse``, ``fit_mls`` and, without ``--quick``, ``fit_mlp`` and
-  ``wiebe`` (double Wiebe through the pressure, small-diesel trace of ``../shared``).
+  ``wiebe`` (double Wiebe through the pressure, small-diesel trace of the repository's ``data/``).
 
 ``jturbo actuator identify`` is not timed: the reference experiments are only written by the
 identification chain (``identification/wastegate_identify.py``, minutes), and the SciPy identification
@@ -284,7 +284,7 @@ def main(argv=None) -> int:
     if repeats < 1:
         raise SystemExit("--repeats must be >= 1 (the warm rounds)")
     if not args.quick and not WIEBE.is_dir():
-        raise SystemExit(f"{WIEBE} not found (the wiebe case needs ../shared); use --quick")
+        raise SystemExit(f"{WIEBE} not found (the wiebe case needs the repository's data/); use --quick")
     work = Path(tempfile.mkdtemp(prefix="jturbo-latency-"))
     try:
         c = measure(args.map, args.quick, repeats, work, progress=lambda s: print(s, file=sys.stderr))

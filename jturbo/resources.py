@@ -67,10 +67,7 @@ def check_fit_memory(family, m, available: int | None = None) -> float | None:
     """Raise :class:`InsufficientMemoryError` when ``family`` would need more than
     :data:`USABLE_FRACTION` of the available memory to fit map ``m``; returns the estimate [bytes]
     (None when the family gives none, or the available memory is unknown)."""
-    estimate = getattr(family, "fit_memory_bytes", None)
-    if estimate is None:
-        return None
-    need = estimate(m.n_points, m.n_lines)
+    need = family.fit_memory_bytes(m.n_points, m.n_lines)  # a hook of every family (jturbo.family)
     if need is None:
         return None
     available = available_memory_bytes() if available is None else available
@@ -78,7 +75,7 @@ def check_fit_memory(family, m, available: int | None = None) -> float | None:
         return need
     budget = USABLE_FRACTION * available
     if need > budget:
-        n_max = max_points(estimate, m.n_lines, budget, m.n_points)
+        n_max = max_points(family.fit_memory_bytes, m.n_lines, budget, m.n_points)
         raise InsufficientMemoryError(
             f"the {family.name} fit of this {m.n_points}-point map would need about {_gb(need)} of memory "
             f"({family.memory_reason}); this machine has {_gb(available)} available, enough for about "

@@ -57,7 +57,7 @@ def test_estimates_grow_with_the_points_as_the_kernels_do():
     half = registry.get_family("mlp", n_starts=192)
     assert half.fit_memory_bytes(1000, 10) == pytest.approx(0.5 * mlp.fit_memory_bytes(1000, 10))
     # the closed-form families give no estimate (linear, small): never refused
-    assert getattr(registry.get_family("canova"), "fit_memory_bytes", None) is None
+    assert registry.get_family("canova").fit_memory_bytes(20000, 200) is None
 
 
 def test_a_small_map_passes_the_check_on_a_small_machine(monkeypatch):

@@ -9,12 +9,12 @@ import json
 
 import numpy as np
 import pytest
-from testpaths import REPO, SHARED_DATA
+from testpaths import ENGINE, REPO
 
 from jturbo.cli import main
 from jturbo.cli.cycle import JSON_KEYS
 
-HD = SHARED_DATA / "engine" / "hd_diesel_6cyl_1500rpm"
+HD = ENGINE / "hd_diesel_6cyl_1500rpm"
 ENGINE = HD / "engine.csv"
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 
 from jturbo.combustion import geometry as geo
 from jturbo.engine import calibrate as cal
@@ -16,7 +16,7 @@ from jturbo.engine.inputs import CalibrationConstants, CycleConfig
 from jturbo.engine.io import read_case
 from jturbo.io.traces import read_trace
 
-HD = SHARED_DATA / "engine" / "hd_diesel_6cyl_1500rpm"
+HD = ENGINE / "hd_diesel_6cyl_1500rpm"
 CFG = CycleConfig(n_pulses=1, n_axial=2, n_radial=2, step_deg=0.5)
 MAX_STEPS = 20
 

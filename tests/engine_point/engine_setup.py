@@ -1,6 +1,6 @@
 """Shared engines, fits and compiled operating-point models of the engine_point tests (one per process).
 
-HD diesel: the ``hd_diesel_6cyl_1500rpm`` geometry (engine file of ../shared/data/engine), GT35V compressor
+HD diesel: the ``hd_diesel_6cyl_1500rpm`` geometry (engine file of the repository's data/engine), GT35V compressor
 (``canova``, Model II) unscaled and the TurboTools fixed turbine (``canova_turbine``) with turbine scale
 factors flow 0.8, speed 1.8 (chosen so the 1500 rpm point of the data set reaches its 1.73 bar intake
 pressure inside the turbine map). Cylinder: gamma 1.32 and wall-heat scale 1.5, chosen so the model's net
@@ -27,9 +27,9 @@ from jturbo.engine.operating_point import OperatingPointModel
 from jturbo.engine.wiebe_cylinder import DieselDoubleWiebe, SIWiebeTwoZone
 from jturbo.io.traces import read_engine, read_trace
 from jturbo.traces import EngineGeometry
-from testpaths import SHARED_DATA
+from testpaths import ENGINE
 
-HD = SHARED_DATA / "engine" / "hd_diesel_6cyl_1500rpm"
+HD = ENGINE / "hd_diesel_6cyl_1500rpm"
 TURBINE_SCALING = MapScaling(flow=0.8, speed=1.8)
 COMPRESSOR_SCALING = MapScaling(flow=1.0, speed=1.0)
 DIESEL_CYLINDER = DieselDoubleWiebe(wall_heat_scale=1.5)
