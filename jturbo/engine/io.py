@@ -40,7 +40,7 @@ DEFAULT_RESIDUAL = 0.02
 DEFAULT_IVC_DEG = -150.0
 DEFAULT_EVO_DEG = 125.0
 DEFAULT_T_WALL_K = 450.0
-#: nominal SOI [deg] used as a placeholder before the calibration estimates it
+#: nominal SOI [deg]: the start value when the file gives none (a calibration then estimates it)
 NOMINAL_SOI_DEG = -10.0
 
 _INJECTOR = (("injector_holes", "n_holes"), ("hole_diameter", "hole_diameter_m"),
@@ -50,7 +50,7 @@ _INJECTOR = (("injector_holes", "n_holes"), ("hole_diameter", "hole_diameter_m")
 
 class CycleCase(NamedTuple):
     """One operating point read from files: cycle inputs, the fuel mass [kg], the names of the quantities
-    that took defaults, and whether SOI / p_IVC are placeholders to be estimated by a calibration."""
+    that took defaults, and whether SOI / p_IVC are start values (not in the files) for a calibration to estimate."""
 
     engine: EngineSpec
     op: OperatingPoint
