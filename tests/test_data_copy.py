@@ -1,5 +1,5 @@
 """The repository's own data copy (``data/``, issue 28 item 5; issue 25's one data fixture): complete,
-verified by checksum, equal to ``../shared/data`` where that exists, licensed, and the only data the code
+verified by checksum (equality with its source is `make sync-data`'s check, not the suite's), licensed, and the only data the code
 reads; the sync tool (tools/sync_data.py) copies, verifies, excludes and reports stale files."""
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from testpaths import (
     COMPRESSOR_MAPS,
     DATA,
     REPO,
-    SHARED_SOURCE,
     TURBINE_MAPS,
     excluded_files,
     kind_of,
@@ -40,16 +39,6 @@ def test_repo_copy_matches_its_checksums_and_holds_no_unverified_file(tool):
     assert rep.problems == []
     # 84 files in ../shared/data at the copy, less those left out for their licence
     assert len(rep.unchanged) == len(tool.read_sums(DATA)) >= 84 - len(excluded_files())
-
-
-@pytest.mark.skipif(not SHARED_SOURCE.is_dir(), reason=f"no {SHARED_SOURCE} beside the checkout: "
-                    "the copy is verified against data/SHA256SUMS only")
-def test_repo_copy_equals_the_shared_source_byte_for_byte(tool):
-    rep = tool.check(DATA, source=SHARED_SOURCE)
-    assert rep.problems == [] and rep.stale == []
-    for rel in tool.files_under(SHARED_SOURCE):
-        if rel not in rep.excluded:
-            assert (DATA / rel).read_bytes() == (SHARED_SOURCE / rel).read_bytes(), rel
 
 
 def test_canonical_map_list_is_the_expected_one_and_every_kind_is_right():

@@ -19,8 +19,6 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "data"
 CANONICAL = DATA / "maps" / "canonical"
 ENGINE = DATA / "engine"
-#: where the copy comes from; only tests/test_data_copy.py compares against it (when it exists)
-SHARED_SOURCE = REPO.parent / "shared" / "data"
 
 COMPRESSOR_NAMES = (
     "eckardt_impeller_A_pressure_ratio.csv",
