@@ -42,7 +42,7 @@ def voltage_compensate(pwm12_pct, supply_V, voltage_ref_V: float = 12.0):
 
 def chamber_pressure_for_position_kPa(params, consts: ActuatorConstants, x_mm, p_amb_Pa):
     """Static chamber pressure [kPa] that holds the rod at ``x_mm`` (force balance (4.6)-(4.7))."""
-    force = spring_force_N(params, x_mm) - stop_force_N(x_mm, consts)
+    force = spring_force_N(params, x_mm, consts) - stop_force_N(x_mm, consts)
     return (p_amb_Pa - force / consts.membrane_area_m2) * 1e-3
 
 

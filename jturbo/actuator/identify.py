@@ -73,11 +73,10 @@ def param_names(dahl: bool) -> tuple[str, ...]:
 # --- data preparation --------------------------------------------------------------------------------
 
 def noise_std(y) -> float:
-    """Robust white-noise std of a sampled signal: 1.4826 * MAD(second differences) / sqrt(6)."""
-    d2 = np.diff(np.asarray(y, float), 2)
-    if d2.size < 3:
-        return 0.0
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+    """Robust white-noise std of a sampled signal (:func:`jturbo.actuator.adequacy.noise_level`)."""
+    from jturbo.actuator.adequacy import noise_level
+
+    return noise_level(y)
 
 
 class Dataset(NamedTuple):
@@ -414,7 +413,7 @@ ALL_PARAMS: tuple[str, ...] = BASE_PARAMS + DAHL_PARAMS
 DAHL_XS_TEST_MM = 0.1
 
 
-def _least_squares(residual, params0, data, *, transform, free, max_steps):
+def _least_squares(residual, params0, data, *, transform, free, max_steps, covariance=False):
     """Adapter to the package's fitting engine (``jturbo.fitting.least_squares``: Levenberg-Marquardt,
     forward-mode Jacobians). The covariance is computed here (:func:`jacobian_function`), from the same
     compiled Jacobian that the hysteresis test needs, so the engine is asked not to."""
@@ -423,7 +422,7 @@ def _least_squares(residual, params0, data, *, transform, free, max_steps):
     # rtol 1e-6 on the cost: 1e-6 of a chi-square of ~n is far below any statistical meaning, and the
     # adaptive ODE solution makes the cost noisy at the ~1e-8 level, where LM would only creep
     return least_squares(residual, params0, data, method="lm", transform=transform, free=free,
-                         max_steps=max_steps, rtol=1e-6, atol=1e-10, gtol=1e-8, covariance=False)
+                         max_steps=max_steps, rtol=1e-6, atol=1e-10, gtol=1e-8, covariance=covariance)
 
 
 def _transforms(names):
@@ -490,6 +489,7 @@ class ActuatorFit:
     fit: object
     timings: dict
     start: dict  # the starting values the fit used (physical units)
+    adequacy: object = None  # jturbo.actuator.adequacy.Adequacy of the fit's (free-run) residuals
 
     def to_dict(self) -> dict:
         out = {
@@ -506,7 +506,10 @@ class ActuatorFit:
             "experiments": list(self.info.names),
             "p_tank0_kPa": [float(v) for v in self.p_tank0_kPa],
             "timings": {k: float(v) for k, v in self.timings.items()},
+            "model": "spec05",
         }
+        if self.adequacy is not None:
+            out.update(self.adequacy.to_dict())
         if self.dahl:
             out["params"]["dahl_sigma"] = self.params["dahl_fc"] / self.params["dahl_xs"]
             out["units"]["dahl_sigma"] = "N/mm"
@@ -522,6 +525,23 @@ def _rmse_from_residuals(r, data: Dataset) -> dict:
         if m[:, :, j].sum() > 0:
             out[c] = float(np.sqrt((err[:, :, j] ** 2).sum() / m[:, :, j].sum()) / _SCALE[j])
     return out
+
+
+def adequacy_of_residuals(r, data: Dataset):
+    """:class:`jturbo.actuator.adequacy.Adequacy` of noise-normalised residuals ``r`` of a free-run fit
+    (every experiment simulated from its start, as :func:`identify` does) against the noise levels
+    estimated from the data (``data.sigma``, the RMS over the experiments that measure a channel)."""
+    from jturbo.actuator.adequacy import adequacy_verdict
+
+    m = np.asarray(data.mask)
+    sig = np.asarray(data.sigma)
+    err = np.asarray(r).reshape(m.shape) * sig[:, None, :] / np.asarray(_SCALE)
+    noise = {}
+    for j, c in enumerate(_STATE_KEYS):
+        have = m[:, :, j].sum(axis=1) > 0
+        if have.any():
+            noise[c] = float(np.sqrt(np.mean((sig[have, j] / _SCALE[j]) ** 2)))
+    return adequacy_verdict(err, m, noise, _STATE_KEYS)
 
 
 def covariance_at(params: dict, p_tank0, data: Dataset, free_names, *, dahl_xs=DAHL_XS_TEST_MM,
@@ -600,6 +620,7 @@ def identify(series=None, *, dahl: bool = False, params0: dict | None = None, fi
         free_names=free_names, covariance=np.asarray(cov.covariance) if rank_ok else None, dahl=dahl,
         p_tank0_kPa=[float(v) for v in p_tank0], info=info, data=data, fit=res,
         timings=dict(getattr(res, "timings", {}) or {}), start={k: float(p0[k]) for k in names},
+        adequacy=adequacy_of_residuals(r, data) if finite else None,
     )
 
 
@@ -760,7 +781,7 @@ def predict_series(params: dict, ts: TimeSeries, *, p_tank0_kPa: float | None = 
     data, _ = prepare_dataset([ts], output_step_s=0.0, consts=consts)
     if dahl is None:
         dahl = "dahl_fc" in params
-    names = param_names(dahl)
+    names = param_names(dahl) if "cda_0" in params else tuple(k for k in params if k in PARAM_UNITS)
     mp = {k: jnp.asarray(float(params[k])) for k in names}
     pt0 = initial_tank_pressure(data) if p_tank0_kPa is None else jnp.asarray([float(p_tank0_kPa)])
     y0 = initial_states(mp, pt0, data, consts)[0]

@@ -81,7 +81,7 @@ def plot_static_maps(params: dict, consts, *, reference: dict | None = None, syn
             continue
         ax[0].plot(pwm, np.asarray(valve_cda_mm2(p, u)), style, label=lab)
         ax[1].plot(pwm, np.asarray(valve_p_pwm_kPa(p, u)), style, label=lab)
-        ax[2].plot(x, np.asarray(spring_force_N(p, x)), style, label=lab)
+        ax[2].plot(x, np.asarray(spring_force_N(p, x, consts)), style, label=lab)
     ax[0].set(xlabel="PWM at 12 V [%]", ylabel="CdA [mm$^2$]", title="(4.9)")
     ax[1].set(xlabel="PWM at 12 V [%]", ylabel="p$_{PWM}$ [kPa]", title="(4.10)")
     ax[2].set(xlabel="position [mm]", ylabel="spring force [N]", title="spring (Fig. 4.11)")

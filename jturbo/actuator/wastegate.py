@@ -109,19 +109,80 @@ def effective_duty(pwm_pct, supply_V, consts: ActuatorConstants):
     return jnp.clip(supply_V / consts.voltage_ref_V * pwm_pct / 100.0, 0.0, 1.0)
 
 
+#: knots of the flexible ("spline") valve laws on the effective duty u in [0, 1], and the number of
+#: spring knots (spread uniformly over the stroke) -- see :func:`monotone_spline`
+SPLINE_KNOTS = 6
+FLEX_VALVE_NAMES: tuple[str, ...] = (tuple(f"cda_n{k}" for k in range(SPLINE_KNOTS)) + ("ppwm_0",)
+                                     + tuple(f"ppwm_s{k}" for k in range(SPLINE_KNOTS)))
+FLEX_SPRING_NAMES: tuple[str, ...] = ("spring_f0",) + tuple(f"spring_s{k}" for k in range(SPLINE_KNOTS))
+#: parameters of the flexible model (``model="flexible"`` in :mod:`jturbo.actuator.identify`)
+FLEX_PARAMS: tuple[str, ...] = (FLEX_VALVE_NAMES + ("dp_reg", "leak_amb_act", "leak_act_tank", "leak_amb_tank",
+                                                    "pump_flow", "pump_slope") + FLEX_SPRING_NAMES + ("damping",))
+PARAM_UNITS.update({f"cda_n{k}": "mm^2" for k in range(SPLINE_KNOTS)})
+PARAM_UNITS.update({f"ppwm_s{k}": "kPa" for k in range(SPLINE_KNOTS)})
+PARAM_UNITS.update({f"spring_s{k}": "N/mm" for k in range(SPLINE_KNOTS)})
+PARAM_UNITS["pump_slope"] = "g/(s kPa)"
+
+
+def monotone_spline(xi, lo, hi, slopes):
+    """``G(xi) = integral from lo to xi of g``, ``g`` the piecewise-linear interpolant of the knot
+    ``slopes`` (K+1 values on uniform knots lo..hi, held constant outside): a C1 quadratic spline,
+    non-decreasing wherever all slopes are >= 0 (the monotonicity constraint is a sign constraint on
+    the parameters). ``xi`` any shape; ``slopes`` a sequence of scalars."""
+    s = jnp.stack([jnp.asarray(v, float) for v in slopes])
+    K = s.shape[0] - 1
+    h = (hi - lo) / K
+    cum = jnp.concatenate([jnp.zeros(1), jnp.cumsum(0.5 * (s[:-1] + s[1:]) * h)])
+    xi = jnp.asarray(xi, float)
+    i = jnp.clip(jnp.floor((xi - lo) / h).astype(int), 0, K - 1)
+    d = jnp.clip(xi - (lo + i * h), 0.0, h)
+    g = cum[i] + s[i] * d + (s[i + 1] - s[i]) * d * d / (2 * h)
+    return g + s[0] * jnp.minimum(xi - lo, 0.0) + s[K] * jnp.maximum(xi - hi, 0.0)
+
+
+def _knot_values(params, prefix):
+    return [params[f"{prefix}{k}"] for k in range(SPLINE_KNOTS)]
+
+
 def valve_cda_mm2(params, u):
-    """Effective valve area ``CdA(u) = c0 + c1 u + c2 u^2`` [mm^2], spec (4.9), floored at 1e-6 mm^2."""
+    """Effective valve area [mm^2], floored at 1e-6 mm^2: spec (4.9) ``CdA(u) = c0 + c1 u + c2 u^2``, or,
+    for the flexible model (keys ``cda_n0..``), the piecewise-linear interpolant of the (positive) knot
+    values on ``u = 0, 0.2, ..., 1``."""
+    if "cda_n0" in params:
+        nodes = jnp.stack(_knot_values(params, "cda_n"))
+        return jnp.maximum(jnp.interp(u, jnp.linspace(0.0, 1.0, SPLINE_KNOTS), nodes), 1e-6)
     return jnp.maximum(params["cda_0"] + params["cda_1"] * u + params["cda_2"] * u**2, 1e-6)
 
 
 def valve_p_pwm_kPa(params, u):
-    """Static chamber pressure ``p_PWM(u) = b0 + b1 u + b2 u^2 + b3 u^3`` [kPa], spec (4.10)."""
+    """Static chamber pressure [kPa]: spec (4.10) ``p_PWM(u) = b0 + b1 u + b2 u^2 + b3 u^3``, or, for the
+    flexible model (keys ``ppwm_s0..``), the monotone decreasing spline
+    ``p_PWM(u) = ppwm_0 - G(u)`` (:func:`monotone_spline`, slopes ``ppwm_s* >= 0`` kPa per unit duty)."""
+    if "ppwm_s0" in params:
+        return params["ppwm_0"] - monotone_spline(u, 0.0, 1.0, _knot_values(params, "ppwm_s"))
     return params["ppwm_0"] + u * (params["ppwm_1"] + u * (params["ppwm_2"] + u * params["ppwm_3"]))
 
 
-def spring_force_N(params, x_mm):
-    """Nonlinear spring ``F = f0 + k1 x + k2 x^2`` [N], x in mm (spec (4.7), Figure 4.11)."""
+def spring_force_N(params, x_mm, consts: "ActuatorConstants | None" = None):
+    """Nonlinear spring [N], x in mm (spec (4.7), Figure 4.11): ``F = f0 + k1 x + k2 x^2``, or, for the
+    flexible model (keys ``spring_s0..``), the monotone spline ``F = f0 + G(x)`` whose stiffness
+    ``dF/dx`` is the piecewise-linear interpolant of ``spring_s* >= 0`` [N/mm] on knots spread
+    uniformly over ``[0, consts.stroke_mm]`` (so ``consts`` is required then)."""
+    if "spring_s0" in params:
+        if consts is None:
+            raise ValueError("the flexible spring needs the actuator constants (its knots span the stroke)")
+        return params["spring_f0"] + monotone_spline(x_mm, 0.0, consts.stroke_mm, _knot_values(params, "spring_s"))
     return params["spring_f0"] + x_mm * (params["spring_k1"] + x_mm * params["spring_k2"])
+
+
+def pump_flow_g_s(params, p_tank_kPa, consts: "ActuatorConstants"):
+    """Vacuum-pump mass flow while on [g/s]: constant ``pump_flow`` (spec 5.4), or, with ``pump_slope``
+    (flexible model), ``pump_flow + pump_slope (p_t - p_mid)``, ``p_mid`` the middle of the switch band
+    (a displacement pump's flow falls as the vacuum deepens)."""
+    if "pump_slope" in params:
+        p_mid = 0.5 * (consts.pump_on_kPa + consts.pump_off_kPa)
+        return params["pump_flow"] + params["pump_slope"] * (p_tank_kPa - p_mid)
+    return params["pump_flow"]
 
 
 def stop_force_N(x_mm, consts: ActuatorConstants):
@@ -168,11 +229,11 @@ def vector_field(t, y, args, dahl: bool = False):
     T = consts.gas_temperature_K
     A = consts.membrane_area_m2
     m_act, m_tank = chamber_flows(params, consts, p_t, p_a, u, p_amb)
-    m_tank = m_tank - params["pump_flow"] * 1e-3 * s
+    m_tank = m_tank - pump_flow_g_s(params, p_t, consts) * 1e-3 * s
     dp_t = R_AIR * T * m_tank / consts.tank_volume_m3 * 1e-3
     V_a = consts.chamber_volume_m3 - A * x * 1e-3
     dp_a = (R_AIR * T * m_act + p_a * 1e3 * A * v * 1e-3) / V_a * 1e-3
-    F = ((p_amb - p_a * 1e3) * A - spring_force_N(params, x) - params["damping"] * v * 1e-3
+    F = ((p_amb - p_a * 1e3) * A - spring_force_N(params, x, consts) - params["damping"] * v * 1e-3
          + stop_force_N(x, consts))
     if dahl:
         F = F - params["dahl_fc"] * z
@@ -198,12 +259,15 @@ class SolverOptions(NamedTuple):
     max_steps: int = 100_000
     adjoint: str = "forward"  # "forward" (jax.jvp/jacfwd) or "reverse" (RecursiveCheckpointAdjoint)
     solver: str = "tsit5"  # "tsit5", "dopri5", "bosh3" (explicit) or "kvaerno5" (implicit, for comparison)
+    fixed_step: float = 0.0  # > 0: constant steps of min(fixed_step, stable_dtmax) [s] instead of adaptive ones
 
 
 _SOLVERS = {
     "tsit5": diffrax.Tsit5,
     "dopri5": diffrax.Dopri5,
     "bosh3": diffrax.Bosh3,
+    "heun": diffrax.Heun,
+    "ralston": diffrax.Ralston,
     "kvaerno5": diffrax.Kvaerno5,
 }
 
@@ -219,8 +283,10 @@ def stable_dtmax(params, consts: ActuatorConstants, options: "SolverOptions", da
     reaches about -3.5 on the real axis) keeps them bounded (tested against finite differences).
     """
     m = consts.moving_mass_kg
+    k_spring = (jnp.max(jnp.abs(jnp.stack(_knot_values(params, "spring_s")))) if "spring_s0" in params
+                else jnp.abs(params["spring_k1"]))
     rates = [params["damping"] / m,
-             jnp.sqrt((consts.stop_stiffness_N_mm + jnp.abs(params["spring_k1"])) * 1e3 / m),
+             jnp.sqrt((consts.stop_stiffness_N_mm + k_spring) * 1e3 / m),
              jnp.asarray(1.0 / consts.relay_time_s)]
     if dahl:
         rates.append(100.0 / params["dahl_xs"])
@@ -252,12 +318,18 @@ def simulate(params, consts: ActuatorConstants, t_in, pwm_pct, supply_V, p_amb_P
     t_out = jnp.asarray(t_out, float)
     adjoint = diffrax.ForwardMode() if options.adjoint == "forward" else diffrax.RecursiveCheckpointAdjoint()
     solver = _SOLVERS[options.solver]()
+    dt_stable = stable_dtmax(params, consts, options, dahl)
+    if options.fixed_step > 0:
+        dt0 = jnp.minimum(options.fixed_step, dt_stable)
+        controller = diffrax.ConstantStepSize()
+    else:
+        dt0 = options.dt0
+        controller = diffrax.PIDController(rtol=options.rtol, atol=options.atol, dtmax=dt_stable)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(functools.partial(vector_field, dahl=dahl)), solver, t0=t_out[0], t1=t_out[-1], dt0=options.dt0,
+        diffrax.ODETerm(functools.partial(vector_field, dahl=dahl)), solver, t0=t_out[0], t1=t_out[-1], dt0=dt0,
         y0=jnp.asarray(y0, float), args=(params, consts, inputs),
         saveat=diffrax.SaveAt(ts=t_out),
-        stepsize_controller=diffrax.PIDController(rtol=options.rtol, atol=options.atol,
-                                                  dtmax=stable_dtmax(params, consts, options, dahl)),
+        stepsize_controller=controller,
         adjoint=adjoint, max_steps=options.max_steps, throw=False,
     )
     bad = sol.result != diffrax.RESULTS.successful
@@ -297,7 +369,7 @@ def static_position_mm(params, consts, p_act_kPa, p_amb_Pa):
     """Steady rod position [mm]: pressure force = spring - end stops (no friction), spec (4.6)-(4.7)."""
 
     def f(x):
-        return ((p_amb_Pa - p_act_kPa * 1e3) * consts.membrane_area_m2 - spring_force_N(params, x)
+        return ((p_amb_Pa - p_act_kPa * 1e3) * consts.membrane_area_m2 - spring_force_N(params, x, consts)
                 + stop_force_N(x, consts))
 
     return _bisect(f, -2.0, consts.stroke_mm + 2.0)

@@ -10,9 +10,15 @@ apart by their parent folder, then by their position: ``run1/steps.csv run2/step
 ``validation_run1_steps.png`` and ``validation_run2_steps.png``). ``DIR`` is written through the shared
 result-folder writer (:mod:`jturbo.io.output_folder`): checked before the work (new or empty; with
 ``--force`` a folder jturbo wrote), written complete or not at all. ``--json`` prints
-``{"converged", "params", "param_std", "rmse", "hysteresis_needed"}`` as strict JSON (a standard error
-that cannot be computed is ``null``, never ``NaN``; the same in the written file). Exit code 0 when the
-fit converged, 1 when it did not (results are still written), 2 on bad input.
+``{"converged", "model", "params", "param_std", "rmse", "hysteresis_needed", "noise_estimate", "adequate"}``
+as strict JSON (a standard error that cannot be computed is ``null``, never ``NaN``; the same in the
+written file): ``noise_estimate`` is each channel's noise level estimated from the data, ``adequate``
+whether the free-run residuals are consistent with it (:mod:`jturbo.actuator.adequacy`); when they are
+not, a warning names the channels. ``--model flexible`` fits the flexible model (monotone-spline valve
+and spring laws, tank-pressure-dependent pump; :mod:`jturbo.actuator.identify_flexible`) on windows of
+``--window`` seconds with ``--starts`` multistart starts, for hardware whose laws differ from spec 05.
+Progress goes to stderr (``--quiet``: none). Exit code 0 when the fit converged, 1 when it did not
+(results are still written), 2 on bad input.
 """
 
 from __future__ import annotations
@@ -43,6 +49,14 @@ def register(subparsers) -> None:
                    help="residual sampling step in seconds (default 0.005; inputs are used at full rate)")
     q.add_argument("--max-steps", type=int, default=200, help="Levenberg-Marquardt iteration limit")
     q.add_argument("--no-hysteresis-test", action="store_true", help="skip the Dahl hysteresis test")
+    q.add_argument("--model", choices=("spec05", "flexible"), default="spec05",
+                   help="spec05: the polynomial laws of spec 05 (default); flexible: monotone-spline valve and "
+                        "spring laws and a pressure-dependent pump, fitted on windows (no Dahl friction)")
+    q.add_argument("--window", type=float, default=2.0, metavar="S",
+                   help="flexible model: length of the simulated windows in seconds (default 2)")
+    q.add_argument("--starts", type=int, default=3, metavar="N",
+                   help="flexible model: multistart starts (1-5, default 3)")
+    q.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     q.add_argument("--no-figures", action="store_true", help="do not write figures")
     q.add_argument("--constants", metavar="FILE.json", default=None,
                    help="JSON object overriding the actuator constants (geometry, mass, stroke, pump "
@@ -101,6 +115,7 @@ def strict_json(obj):
 def run_identify(args) -> int:
     from jturbo.actuator.identify import hysteresis_test, identify, predict_series
     from jturbo.cli._common import command_line
+    from jturbo.errors import JturboError
     from jturbo.io.output_folder import output_folder
     from jturbo.io.timeseries import read_actuator_experiment
 
@@ -112,19 +127,34 @@ def run_identify(args) -> int:
         consts = load_constants(args.constants)
         series = [read_actuator_experiment(p).with_meta(path=str(p)) for p in paths]
 
-        fit = identify(series, output_step_s=args.output_step, max_steps=args.max_steps, consts=consts)
-        final = fit
+        say = None if args.quiet else (lambda message: print(f"jturbo: {message}", file=sys.stderr, flush=True))
         hyst = None
-        if not args.no_hysteresis_test:
-            hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps, consts=consts)
-            if hyst.needed and hyst.fit_with is not None:
-                final = hyst.fit_with
+        if args.model == "flexible":
+            from jturbo.actuator.identify_flexible import identify_flexible
+
+            if not 1 <= args.starts <= 5:
+                raise JturboError(f"--starts must be between 1 and 5, got {args.starts}")
+            fit = identify_flexible(series, window_s=args.window, output_step_s=args.output_step,
+                                    n_starts=args.starts, max_steps=args.max_steps, consts=consts, progress=say)
+            final = fit
+        else:
+            fit = identify(series, output_step_s=args.output_step, max_steps=args.max_steps, consts=consts,
+                           progress=say)
+            final = fit
+            if not args.no_hysteresis_test:
+                hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps, consts=consts, progress=say)
+                if hyst.needed and hyst.fit_with is not None:
+                    final = hyst.fit_with
+        adequacy = final.adequacy
         summary = strict_json({
             "converged": bool(final.converged),
+            "model": args.model,
             "params": {k: float(v) for k, v in final.params.items()},
             "param_std": {k: float(v) for k, v in final.param_std.items()},
             "rmse": {k: float(v) for k, v in final.rmse.items()},
             "hysteresis_needed": None if hyst is None else bool(hyst.needed),
+            "noise_estimate": None if adequacy is None else adequacy.noise,
+            "adequate": None if adequacy is None else bool(adequacy.adequate),
         })
         report = strict_json({
             **summary,
@@ -132,7 +162,7 @@ def run_identify(args) -> int:
             "constants": consts._asdict(),
             "synthetic_inputs": [bool(s.is_synthetic) for s in series],
             "fit": final.to_dict(),
-            "fit_without_dahl": fit.to_dict(),
+            "fit_without_dahl": None if args.model == "flexible" else fit.to_dict(),
             "hysteresis_test": None if hyst is None else hyst.to_dict(),
         })
         (tmp / OUT_JSON).write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
@@ -142,8 +172,14 @@ def run_identify(args) -> int:
 
             save_figure(plot_static_maps(final.params, consts, synthetic=any(s.is_synthetic for s in series)),
                         tmp / "static_maps.png")
-            for s, stem, pt0 in zip(series, stems, final.p_tank0_kPa):
-                sim = predict_series(final.params, s, p_tank0_kPa=pt0, dahl=final.dahl, consts=consts)
+            p_tank0 = getattr(final, "p_tank0_kPa", None) or [None] * len(series)
+            opts = {}
+            if args.model == "flexible":
+                from jturbo.actuator.identify_flexible import FLEX_OPTIONS
+
+                opts = {"options": FLEX_OPTIONS}
+            for s, stem, pt0 in zip(series, stems, p_tank0):
+                sim = predict_series(final.params, s, p_tank0_kPa=pt0, dahl=final.dahl, consts=consts, **opts)
                 save_figure(plot_validation(s, sim), tmp / f"validation_{stem}.png")
     out = Path(args.out)
     if args.json:
@@ -152,6 +188,8 @@ def run_identify(args) -> int:
         rmse = ", ".join(f"{k} {v:.4g}" if v is not None else f"{k} n/a" for k, v in summary["rmse"].items())
         print(f"wrote {out / OUT_JSON}: converged={summary['converged']}, "
               f"hysteresis_needed={summary['hysteresis_needed']}, rmse=" + rmse)
+    if adequacy is not None and not adequacy.adequate:
+        print(f"jturbo: warning: {adequacy.warning()}", file=sys.stderr)
     if not final.converged:
         print(f"jturbo: warning: the actuator identification did not converge ({final.termination})",
               file=sys.stderr)
