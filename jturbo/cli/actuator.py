@@ -145,7 +145,7 @@ def run_identify(args) -> int:
                 hyst = hysteresis_test(fit, refit=True, max_steps=args.max_steps, consts=consts, progress=say)
                 if hyst.needed and hyst.fit_with is not None:
                     final = hyst.fit_with
-        adequacy = final.adequacy
+        adequacy = getattr(final, "adequacy", None)
         summary = strict_json({
             "converged": bool(final.converged),
             "model": args.model,

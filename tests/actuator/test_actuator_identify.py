@@ -141,8 +141,16 @@ def test_cli_identify_json(fit, experiments, tmp_path, capsys):
                  "--output-step", str(OUTPUT_STEP_S), "--max-steps", "60"])
     assert code == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert set(summary) == {"converged", "params", "param_std", "rmse", "hysteresis_needed"}
+    assert set(summary) == {"converged", "model", "params", "param_std", "rmse", "hysteresis_needed",
+                            "noise_estimate", "adequate"}
     assert summary["converged"] is True and summary["hysteresis_needed"] is False
+    # the model is its own truth here: residuals at the noise, which is estimated from the data
+    # (100 Pa sensor noise with 25 / 50 Pa quantisation; 0.01 mm with 0.005 mm)
+    assert summary["adequate"] is True and summary["model"] == "spec05"
+    noise = R.SensorNoise()
+    assert summary["noise_estimate"]["p_actuator_Pa"] == pytest.approx(
+        np.hypot(noise.p_actuator_std_Pa, noise.p_actuator_step_Pa / np.sqrt(12)), rel=0.15)
+    assert summary["noise_estimate"]["position_mm"] == pytest.approx(noise.position_std_mm, rel=0.2)
     assert set(summary["rmse"]) == {"p_tank_Pa", "p_actuator_Pa", "position_mm"}
     for k, v in summary["params"].items():  # the CSV round trip changes nothing that matters
         assert v == pytest.approx(fit.params[k], rel=1e-3, abs=3e-3 * max(fit.param_std[k], 1e-12) + 1e-9)
