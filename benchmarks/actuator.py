@@ -113,12 +113,12 @@ def main(argv=None) -> int:
             for p in args.plants]
     chans = ("position_mm", "p_actuator_Pa", "p_tank_Pa")
     print(f"{'plant':5} {'samples':>8} " + " ".join(f"{c + ' /noise':>20}" for c in chans)
-          + f" {'adequate':>8} {'identify s':>10} {'target s':>8} {'Jac old/new':>11}")
+          + f" {'adequate':>8} {'identify s':>10} {'CPU s':>7} {'target s':>8} {'Jac old/new':>11}")
     for r in rows:
         ratio = r.get("jacobian_ratio_old_over_new")
         print(f"{r['plant']:5} {r['samples']:8d} "
               + " ".join(f"{r['rmse'][c]:10.4g} /{r['rmse_over_noise'][c]:5.2f}x   " for c in chans)
-              + f" {str(r['adequate']):>8} {r['identify_s']:10.1f} {60:8d} "
+              + f" {str(r['adequate']):>8} {r['identify_s']:10.1f} {r['timings']['cpu_s']:7.1f} {60:8d} "
               + (f"{ratio:11.2f}" if ratio is not None else f"{'-':>11}"))
     print("targets: RMSE <= 3 x noise per channel; identification <= 60 s")
     if args.json:

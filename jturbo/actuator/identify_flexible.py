@@ -234,7 +234,7 @@ class FlexibleFit:
     start_costs: list  # cost of every multistart start after its probe steps
     best_start: int
     n_windows: int
-    timings: dict  # seconds: prepare, multistart, refine, free_run, total
+    timings: dict  # wall seconds: prepare, multistart, refine, free_run, total; cpu_s: CPU seconds (all threads)
     start: dict
     model: str = "flexible"
     dahl: bool = False
@@ -267,6 +267,7 @@ def identify_flexible(series, *, window_s: float = 2.0, output_step_s: float = 0
 
     say = progress if progress is not None else (lambda message: None)
     t_all = time.perf_counter()
+    cpu_all = time.process_time()
     series = list(series)
     if not 1 <= n_starts <= len(START_SCALES):
         raise ValueError(f"n_starts must be between 1 and {len(START_SCALES)}, got {n_starts}")
@@ -317,7 +318,7 @@ def identify_flexible(series, *, window_s: float = 2.0, output_step_s: float = 0
     std_tree = res.param_std["model"] if res.param_std is not None else {}
     param_std = {k: float(np.asarray(std_tree.get(k, np.nan))) for k in FLEX_PARAMS}
     timings = {"prepare_s": t_prep, "multistart_s": t_multi, "refine_s": t_ref, "free_run_s": t_free,
-               "total_s": time.perf_counter() - t_all}
+               "total_s": time.perf_counter() - t_all, "cpu_s": time.process_time() - cpu_all}
     say(f"identification done in {timings['total_s']:.1f} s: converged={converged}, adequate={adequacy.adequate}")
     if raise_on_failure and not converged:
         raise FitError(f"flexible actuator identification did not converge ({res.termination}: {res.message})")

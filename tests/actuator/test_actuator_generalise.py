@@ -93,3 +93,33 @@ def test_boost_loop_designed_on_the_identified_model_rejects_the_voltage_drop(pl
     print(name, f"boost loop: mean |error| {err_c:.3f} kPa with, {err_u:.3f} kPa without the compensator")
     assert err_c <= 1.0
     assert err_u > 2.0 * err_c
+
+
+def test_cli_flexible_reports_noise_and_adequacy(plant_fit, tmp_path, capsys):
+    """``jturbo actuator identify --model flexible --json`` on the plant's experiments (same shapes as the
+    fixture's fit, so the compiled solvers are reused): noise_estimate and adequate in the summary."""
+    import json
+
+    from jturbo.cli import main
+    from jturbo.io.timeseries import write_timeseries
+
+    name, fit = plant_fit
+    if name != "B":
+        pytest.skip("one plant is enough for the command line")
+    paths = []
+    for ts in plant_experiments(name, duration_s=DURATION_S, seed=11):
+        p = tmp_path / f"{ts.meta['experiment']}.csv"
+        write_timeseries(ts, p)
+        paths.append(str(p))
+    out = tmp_path / "out"
+    code = main(["actuator", "identify", *paths, "--out", str(out), "--json", "--no-figures", "--model", "flexible",
+                 "--starts", "2", "--max-steps", "60", "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    summary = json.loads(captured.out.strip().splitlines()[-1])
+    assert summary["model"] == "flexible" and summary["adequate"] is True and summary["hysteresis_needed"] is None
+    for c, sd in NOISE.items():
+        assert summary["noise_estimate"][c] == pytest.approx(sd, rel=0.15)
+        assert summary["rmse"][c] == pytest.approx(fit.rmse[c], rel=0.05)  # the CSV round trip changes little
+    report = json.loads((out / "actuator_identification.json").read_text())
+    assert report["fit"]["rmse_over_noise"]["position_mm"] <= 3.0
