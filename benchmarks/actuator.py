@@ -55,11 +55,10 @@ def _time_jacobian(residual, tree, names, data, repeats=2):
 
 def bench_plant(name, durations, *, starts, max_steps, old=True):
     import jax.numpy as jnp
-    import numpy as np
 
     from actuator_test_plants import KINDS, NOISE, plant_experiment
     from jturbo.actuator import identify as I
-    from jturbo.actuator.identify_flexible import FLEX_OPTIONS, flexible_start, identify_flexible
+    from jturbo.actuator.identify_flexible import FLEX_OPTIONS, identify_flexible
     from jturbo.actuator.segments import windowed_dataset
     from jturbo.actuator.wastegate import FLEX_PARAMS
 
@@ -92,7 +91,6 @@ def bench_plant(name, durations, *, starts, max_steps, old=True):
         row.update(jacobian_new_s=j_new, jacobian_old_s=j_old, jacobian_ratio_old_over_new=j_old / j_new,
                    compile_new_s=c_new, compile_old_s=c_old)
         print(f"  one Jacobian: old path {j_old:.2f} s, new path {j_new:.2f} s", file=sys.stderr)
-    del np
     return row
 
 

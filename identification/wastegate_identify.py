@@ -296,6 +296,10 @@ def main(argv=None) -> int:
                                 if any(r[5] is False for r in rows) else None,
                                 n_free=fit.n_params, correlations=_correlations(fit))
     print(v0["line"])
+    if fit.adequacy is not None:  # residuals against the noise estimated from the data (issue 27)
+        a = fit.adequacy
+        print(f"model adequacy: {'adequate' if a.adequate else 'INADEQUATE'}; RMSE / estimated noise "
+              + ", ".join(f"{k} {v:.2f}" for k, v in a.ratio.items()))
     summary["identification"] = {**fit.to_dict(), "all_within_tolerance": bool(all(r[5] for r in rows)),
                                  "relative_errors": {r[0]: r[4] for r in rows}, "verdict": v0}
 

@@ -3,9 +3,9 @@
 Pure NumPy on residual arrays; no model, no I/O.
 
 - Noise level per channel (:func:`noise_level`): the robust white-noise std of the measured signal from
-  its second differences, ``1.4826 MAD(d2 y) / sqrt(6)`` (for white noise of std s, ``d2 y`` has std
-  ``sqrt(6) s``; the signal's own curvature is negligible at 1 kHz except at steps, which the median
-  ignores). Quantisation of step q adds ``q^2/12`` to the variance, as it should.
+  its second differences, trimmed at 4 robust standard deviations (for white noise of std s, ``d2 y``
+  has std ``sqrt(6) s``; the signal's own curvature is negligible at 1 kHz except at steps, which the
+  trimming drops). Quantisation of step q adds ``q^2/12`` to the variance, as it should.
 - Per channel the ratio ``rmse / noise`` of the *free-run* simulation error (the model run from the
   start of each experiment through its whole length, not the windows it was fitted on): 1 for a model
   that explains everything but the sensor noise.
@@ -28,11 +28,18 @@ import numpy as np
 
 
 def noise_level(y) -> float:
-    """Robust white-noise std of a sampled signal: ``1.4826 MAD(second differences) / sqrt(6)``."""
+    """Robust white-noise std of a sampled signal from its second differences ``d2`` (std ``sqrt(6) s``
+    for white noise of std ``s``): the standard deviation of the ``d2`` within 4 robust standard
+    deviations (``1.4826 MAD``) of their median, over ``sqrt(6)``. The trimming drops the few large
+    second differences at input steps (signal, not noise) and biases a Gaussian by < 0.1 %; unlike the
+    MAD itself it does not move in steps of the quantisation of a quantised signal."""
     d2 = np.diff(np.asarray(y, float), 2)
     if d2.size < 3:
         return 0.0
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+    med = np.median(d2)
+    mad = 1.4826 * np.median(np.abs(d2 - med))
+    keep = np.abs(d2 - med) <= 4.0 * mad if mad > 0 else np.ones(d2.size, bool)
+    return float(np.std(d2[keep]) / math.sqrt(6.0))
 
 
 def lag1_autocorrelation(e, mask) -> float:

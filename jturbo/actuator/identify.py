@@ -413,7 +413,7 @@ ALL_PARAMS: tuple[str, ...] = BASE_PARAMS + DAHL_PARAMS
 DAHL_XS_TEST_MM = 0.1
 
 
-def _least_squares(residual, params0, data, *, transform, free, max_steps, covariance=False):
+def _least_squares(residual, params0, data, *, transform, free, max_steps, covariance=False, rtol=1e-6):
     """Adapter to the package's fitting engine (``jturbo.fitting.least_squares``: Levenberg-Marquardt,
     forward-mode Jacobians). The covariance is computed here (:func:`jacobian_function`), from the same
     compiled Jacobian that the hysteresis test needs, so the engine is asked not to."""
@@ -422,7 +422,7 @@ def _least_squares(residual, params0, data, *, transform, free, max_steps, covar
     # rtol 1e-6 on the cost: 1e-6 of a chi-square of ~n is far below any statistical meaning, and the
     # adaptive ODE solution makes the cost noisy at the ~1e-8 level, where LM would only creep
     return least_squares(residual, params0, data, method="lm", transform=transform, free=free,
-                         max_steps=max_steps, rtol=1e-6, atol=1e-10, gtol=1e-8, covariance=covariance)
+                         max_steps=max_steps, rtol=rtol, atol=1e-10, gtol=1e-8, covariance=covariance)
 
 
 def _transforms(names):

@@ -286,8 +286,10 @@ def identify_flexible(series, *, window_s: float = 2.0, output_step_s: float = 0
 
     def run(start, steps):
         tree = {"model": {k: jnp.asarray(float(start[k])) for k in FLEX_PARAMS}, "p_tank0": pt}
+        # rtol 1e-5 on the cost (~n/2 ~ 1e4 at the noise level: a change of ~0.1 in chi-square, far below
+        # any statistical meaning); at 1e-6 plant B's fit crept on past 60 steps with no visible change
         return _least_squares(residual, tree, data, transform=_transforms(), free=free, max_steps=steps,
-                              covariance=True)
+                              covariance=True, rtol=1e-5)
 
     t0 = time.perf_counter()
     probes = []

@@ -63,7 +63,8 @@ def segment_windows(series, *, window_s: float = 2.0, burn_s: float = 0.05, fit_
     """Cut experiments into overlapping windows; returns a list of dicts.
 
     Each dict: ``ts`` (the window as a :class:`TimeSeries`), ``t_start``/``t_stop`` (its residuals
-    count for ``t_start <= t < t_stop``; the last window's ``t_stop`` is inf), ``p_tank0_kPa``, ``p_act0_kPa``, ``x0_mm`` (nan where not measured), ``pump0`` and
+    count for ``t_start <= t < t_stop``; the last window's ``t_stop`` is inf), ``p_tank0_kPa``,
+    ``p_act0_kPa``, ``x0_mm`` (nan where not measured), ``pump0`` and
     ``experiment`` (index of its experiment). An experiment shorter than ``1.5 window_s`` is one window.
     """
     from jturbo.actuator.identify import pump_state_from_tank
@@ -88,7 +89,7 @@ def segment_windows(series, *, window_s: float = 2.0, burn_s: float = 0.05, fit_
             stop = edges[w + 1]
             i0 = int(np.searchsorted(t, start - 1e-9))
             i1 = int(np.searchsorted(t, stop + 1e-9))
-            win = TimeSeries(t[i0:i1], {k: np.asarray(ts[k])[i0:i1] for k in ts.channels}, dict(ts.meta))
+            win = TimeSeries(t[i0:i1], {k: np.asarray(v)[i0:i1] for k, v in ts.channels.items()}, dict(ts.meta))
             t0 = t[i0]
             d = {"ts": win, "t_start": float(count_from), "experiment": e,
                  "t_stop": float(stop) if w < n_win - 1 else np.inf,

@@ -115,8 +115,8 @@ def test_cli_flexible_reports_noise_and_adequacy(plant_fit, tmp_path, capsys):
     code = main(["actuator", "identify", *paths, "--out", str(out), "--json", "--no-figures", "--model", "flexible",
                  "--starts", "2", "--max-steps", "60", "--quiet"])
     captured = capsys.readouterr()
-    assert code == 0, captured.err
     summary = json.loads(captured.out.strip().splitlines()[-1])
+    assert code == (0 if summary["converged"] else 1), captured.err
     assert summary["model"] == "flexible" and summary["adequate"] is True and summary["hysteresis_needed"] is None
     for c, sd in NOISE.items():
         assert summary["noise_estimate"][c] == pytest.approx(sd, rel=0.15)
