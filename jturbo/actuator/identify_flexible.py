@@ -252,8 +252,8 @@ class FlexibleFit:
                 **self.adequacy.to_dict()}
 
 
-def identify_flexible(series, *, window_s: float = 2.0, output_step_s: float = 0.005, n_starts: int = 3,
-                      probe_steps: int = 8, max_steps: int = 100, consts: ActuatorConstants = REFERENCE_CONSTANTS,
+def identify_flexible(series, *, window_s: float = 2.0, output_step_s: float = 0.005, n_starts: int = 2,
+                      probe_steps: int = 3, max_steps: int = 100, consts: ActuatorConstants = REFERENCE_CONSTANTS,
                       options: SolverOptions = FLEX_OPTIONS, params0: dict | None = None, ratio_max: float = 3.0,
                       raise_on_failure: bool = False, progress=None) -> FlexibleFit:
     """Fit the flexible actuator model (module docstring) to the experiments ``series``.

@@ -54,8 +54,9 @@ def register(subparsers) -> None:
                         "spring laws and a pressure-dependent pump, fitted on windows (no Dahl friction)")
     q.add_argument("--window", type=float, default=2.0, metavar="S",
                    help="flexible model: length of the simulated windows in seconds (default 2)")
-    q.add_argument("--starts", type=int, default=3, metavar="N",
-                   help="flexible model: multistart starts (1-5, default 3)")
+    q.add_argument("--starts", type=int, default=2, metavar="N",
+                   help="flexible model: multistart starts (1-5, default 2), 3 LM steps each before the best "
+                        "one is refined")
     q.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     q.add_argument("--no-figures", action="store_true", help="do not write figures")
     q.add_argument("--constants", metavar="FILE.json", default=None,

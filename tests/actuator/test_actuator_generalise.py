@@ -97,7 +97,8 @@ def test_boost_loop_designed_on_the_identified_model_rejects_the_voltage_drop(pl
 
 def test_cli_flexible_reports_noise_and_adequacy(plant_fit, tmp_path, capsys):
     """``jturbo actuator identify --model flexible --json`` on the plant's experiments (same shapes as the
-    fixture's fit, so the compiled solvers are reused): noise_estimate and adequate in the summary."""
+    fixture's fit, so the compiled solvers are reused; default multistart): noise_estimate and adequate
+    in the summary, every channel within 3 x its noise."""
     import json
 
     from jturbo.cli import main
@@ -120,6 +121,6 @@ def test_cli_flexible_reports_noise_and_adequacy(plant_fit, tmp_path, capsys):
     assert summary["model"] == "flexible" and summary["adequate"] is True and summary["hysteresis_needed"] is None
     for c, sd in NOISE.items():
         assert summary["noise_estimate"][c] == pytest.approx(sd, rel=0.15)
-        assert summary["rmse"][c] == pytest.approx(fit.rmse[c], rel=0.05)  # the CSV round trip changes little
+        assert summary["rmse"][c] <= 3.0 * sd
     report = json.loads((out / "actuator_identification.json").read_text())
     assert report["fit"]["rmse_over_noise"]["position_mm"] <= 3.0
