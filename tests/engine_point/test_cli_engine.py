@@ -1,19 +1,36 @@
 """``jturbo engine`` (issue 21): the data set's point with the tuned scale factors (--json keys, files,
-reported scaling), a grid call, and bad input as one line with exit 2."""
+reported scaling), a grid call, the Cursor 8 CNG SI engine at 1100 N m (acceptance 4 from the command line:
+the same engine, cylinder, air path and batch size as engine_setup.si_model, so the compiled solve is shared
+and the CLI's answer is checked against the Python API's), and bad input as one line with exit 2."""
 
 from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 import engine_setup as es
+from jturbo.engine.cylinder import Controls
 from jturbo.cli import main
 from testpaths import CANONICAL
 
 GT35V = CANONICAL / "gt35v_compressor.csv"
 TURBINE = CANONICAL / "turbotools_fixed_turbine.csv"
 ENGINE = es.HD / "engine.csv"
+#: the IVECO Cursor 8 CNG of thesis Table 3.1 as an engine file (engine_setup.CURSOR8)
+CURSOR8 = """quantity,unit,value
+bore,m,0.115
+stroke,m,0.125
+conrod_length,m,0.22
+compression_ratio,-,11
+n_cylinders,-,6
+engine_speed,rpm,1500
+ivc,deg,-150
+evo,deg,130
+fuel_lhv,J/kg,47000000.0
+stoichiometric_air_fuel_ratio,-,17.2
+"""
 
 
 def run(capsys, *argv):
@@ -44,7 +61,35 @@ def test_engine_point_json_files_and_scaling(capsys, tmp_path):
         assert (out_dir / f).is_file()
 
 
+def test_si_cursor8_reaches_1100_Nm_with_the_wastegate_partly_closed(capsys, tmp_path):
+    eng = tmp_path / "cursor8.csv"
+    eng.write_text(CURSOR8)
+    t = es.TURBINE_SCALING
+    code, out, err = run(capsys, "engine", eng, "--cylinder", "si", "--compressor", GT35V, "--turbine", TURBINE,
+                         "--scale-c", "1,1", "--scale-t", f"{t.flow},{t.speed}", "--wastegate-area", "6e-4",
+                         "--spark", "20", "--torque", "1100", "--out", tmp_path / "si", "--json")
+    obj = json.loads(out)
+    p = obj["points"][0]
+    assert code == 0 and p["converged"], p["reason"]
+    assert obj["cylinder"] == "si" and p["load_kind"] == "torque_Nm" and p["load"] == 1100.0
+    assert abs(p["torque_Nm"] / 1100.0 - 1) < 0.01 and 0.05 < p["wastegate"] < 0.95  # partly closed
+    assert p["tlf"] > 0 and 1800.0 < p["T_burned_max_K"] < 3500.0 and p["max_balance_residual"] < 1e-10
+    # the Python API at the wastegate opening the CLI found gives the CLI's numbers
+    r = es.si_model().solve(Controls(timing_deg=20.0, wastegate=np.array([p["wastegate"]]), lambda_=1.0), 1500.0,
+                            pad_to=es.BATCH)
+    for key, name, scale in (("torque_Nm", "torque_Nm", 1.0), ("boost_bar", "boost_Pa", 1e-5), ("tlf", "tlf", 1.0),
+                             ("bsfc_g_kWh", "bsfc_g_kWh", 1.0)):
+        assert p[key] == pytest.approx(float(r.values[name][0]) * scale, rel=1e-9), key
+    # stoichiometric natural gas: fuel = air / 17.2
+    assert p["fuel_mg"] == pytest.approx(float(r.values["fuel_flow_kg_s"][0]) / (6 * 1500 / 120) * 1e6, rel=1e-9)
+    for f in ("result.json", "points.csv", "compressor_map.png", "turbine_map.png"):
+        assert (tmp_path / "si" / f).is_file()
+
+
 @pytest.mark.parametrize("args, match", [
+    (["--cylinder", "si", "--compressor", GT35V, "--turbine", TURBINE, "--fuel", "50"], "--fuel does not apply"),
+    (["--compressor", GT35V, "--turbine", TURBINE, "--wastegate", "0.1,0.2"], "a diesel takes one opening"),
+    (["--compressor", GT35V, "--turbine", TURBINE, "--wastegate", "1.5"], "--wastegate must lie in"),
     (["--compressor", TURBINE, "--turbine", TURBINE], "a turbine map given as compressor"),
     (["--compressor", GT35V, "--turbine", GT35V], "a compressor map given as turbine"),
     (["--compressor", GT35V, "--turbine", TURBINE, "--speed", "-1500"], "--speed: every value must be positive"),
