@@ -120,6 +120,7 @@ nav:
       - Wastegate actuator: notebooks/wastegate_actuator.ipynb
       - MVEM boost loop: notebooks/mvem_boost_loop.ipynb
       - Multi-zone diesel cycle: notebooks/multizone_diesel.ipynb
+      - Engine operating point: notebooks/engine_operating_point.ipynb
   - Notes:
       - notes/index.md
       - MLS family: notes/compressor_mls.md
