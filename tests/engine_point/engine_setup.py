@@ -9,6 +9,12 @@ friction, FMEP = IMEP_net(trace) - BMEP(brake power) (:func:`diesel_friction`). 
 
 SI: IVECO Cursor 8 CNG geometry of thesis Table 3.1 (6 cyl, 115 x 125 mm, CR 11; conrod 0.22 m and the
 valve events assumed), stoichiometric natural gas, the same turbomachines, a wastegate.
+
+Compile sharing (suite time): every solve is padded to ``BATCH`` points and the scale factors are arguments of
+the compiled solve, so one program per model serves every test of the process; programs with the same
+engine, cylinder, maps, air path and friction are the same XLA program, so the CLI's SI model
+(test_cli_engine), the identical-families study (test_family_study) and the notebook's HD diesel
+(test_notebook_engine, a separate kernel) load the ones compiled here from JAX's persistent cache.
 """
 
 from __future__ import annotations

@@ -4,6 +4,11 @@ differences of the solved steady state to 1e-4 relative, at three operating poin
 - the HD diesel with a VGT (vgt_nozzle fit of a SYNTHETIC VGT map): w.r.t. VGT position, EGR rate, start of
   injection and fuel mass;
 - the Cursor 8 CNG SI engine with a wastegate: w.r.t. wastegate opening, EGR rate and spark advance.
+
+One compiled program per model: a vmapped ``jax.jvp`` of the solved outputs, called once on a batch that
+holds the base points with one unit tangent each (the derivatives) and the base points +- h along each
+control with a zero tangent (their primal values are the finite differences' samples). No Jacobian of a
+vmapped solve (``jacfwd`` over all six controls) and no second program for the FD solves.
 """
 
 from __future__ import annotations
@@ -16,35 +21,43 @@ import engine_setup as es
 from jturbo.engine.cylinder import Controls
 
 OUTPUTS = ("bsfc_g_kWh", "torque_Nm", "boost_Pa", "T_turbine_out_K")
-FD_BATCH = es.BATCH  # the batch size of the other tests: one compiled solve per model
 
 
-def _outputs(model):
-    def f(c, s):
-        o = model.outputs(c, s)
-        return jnp.stack([o[k] for k in OUTPUTS])
+def _jvp_program(model):
+    def f(c, s, dc):
+        def g(cc):
+            o = model.outputs(cc, s)
+            return jnp.concatenate([jnp.stack([o[k] for k in OUTPUTS]), o["residuals"]])
 
-    return jax.jit(jax.vmap(jax.jacfwd(f)))
+        return jax.jvp(g, (c,), (dc,))
+
+    return jax.jit(jax.vmap(f))
 
 
 def _check(model, base: Controls, speeds, steps: dict):
-    n = len(speeds)
+    n, m = len(speeds), len(steps)
     base = Controls(*(np.broadcast_to(np.asarray(v, float), (n,)) for v in base))
-    J = _outputs(model)(Controls(*(jnp.asarray(v) for v in base)), jnp.asarray(speeds, float))
-    rows = []
-    for name, h in steps.items():
+    zero = Controls(*(np.zeros(n) for _ in Controls._fields))
+    rows, tangents = [], []
+    for name in steps:  # m blocks of n: base, tangent e_name
+        rows.append(base)
+        tangents.append(zero._replace(**{name: np.ones(n)}))
+    for name, h in steps.items():  # 2 m blocks of n: base +- h e_name, zero tangent
         for sign in (1.0, -1.0):
-            rows.append(base._replace(**{name: np.asarray(getattr(base, name), float) + sign * h}))
-    batch = Controls(*(np.concatenate([np.broadcast_to(getattr(r, f), (n,)) for r in rows]) for f in Controls._fields))
-    r = model.solve(batch, np.tile(speeds, len(rows)), pad_to=FD_BATCH)
-    assert r.converged.all(), set(r.reason)
-    vals = np.stack([r.values[k] for k in OUTPUTS], -1).reshape(len(steps), 2, n, len(OUTPUTS))
+            rows.append(base._replace(**{name: getattr(base, name) + sign * h}))
+            tangents.append(zero)
+    cat = lambda rs: Controls(*(jnp.asarray(np.concatenate([getattr(r, f) for r in rs])) for f in Controls._fields))  # noqa: E731
+    y, dy = _jvp_program(model)(cat(rows), jnp.asarray(np.tile(speeds, len(rows)), float), cat(tangents))
+    y, dy = np.asarray(y).reshape(3 * m, n, -1), np.asarray(dy).reshape(3 * m, n, -1)
+    k = len(OUTPUTS)
+    res = y[..., k:]
+    assert np.all(np.isfinite(res)) and np.max(np.abs(res)) <= model.tol, np.max(np.abs(res), axis=-1)
     for i, (name, h) in enumerate(steps.items()):
-        fd = (vals[i, 0] - vals[i, 1]) / (2 * h)  # (points, outputs)
-        ad = np.asarray(getattr(J, name))  # (points, outputs)
+        ad = dy[i, :, :k]  # (points, outputs)
+        fd = (y[m + 2 * i, :, :k] - y[m + 2 * i + 1, :, :k]) / (2 * h)
+        assert np.all(np.abs(fd) > 0), (name, fd)
         err = np.abs(ad - fd) / np.abs(fd)
         assert np.all(err < 1e-4), (name, ad, fd, err)
-        assert np.all(np.abs(fd) > 0), (name, fd)
 
 
 def test_vgt_diesel_gradients_match_finite_differences():
