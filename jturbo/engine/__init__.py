@@ -10,5 +10,6 @@ Turbocharged operating point (issue 21): :mod:`cylinder` (cylinder interface, Wi
 :mod:`wiebe_cylinder` (double-Wiebe diesel, Wiebe two-zone SI), :mod:`friction` (Chen-Flynn), :mod:`open_cycle`
 (ideal open-valve cycle, spec §6.1), :mod:`air_path` (fitted compressor/turbine, intercooler, EGR, wastegate,
 shaft), :mod:`newton` (damped Newton, implicit derivatives), :mod:`operating_point` (the steady state, vmapped),
-:mod:`scaling` (automatic map scale factors), :mod:`family_study` (map-family sensitivity).
+:mod:`scaling` (automatic map scale factors), :mod:`family_study` (map-family sensitivity),
+:mod:`multizone_cylinder` (the multi-zone cycle behind the cylinder interface).
 """
