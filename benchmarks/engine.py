@@ -132,6 +132,7 @@ def main(argv=None) -> int:
     t_grid = float(np.median(times))
     # SciPy: same start (the compiled start scan's pick), same equations in NumPy
     import jax
+    import jax.numpy as jnp
 
     guess = jax.jit(jax.vmap(model.initial_guess))(Controls(*(np.broadcast_to(np.asarray(v, float), S.shape).ravel()
                                                                 for v in c)), S.ravel())
@@ -146,10 +147,20 @@ def main(argv=None) -> int:
         if sol.success and r.converged.ravel()[i]:
             agree.append(abs(np.exp(sol.x[1]) / r.values["boost_Pa"].ravel()[i] - 1))
     t_scipy = time.perf_counter() - t
+    # the Newton iterations' structured Jacobian (OperatingPointModel.jacobian) equals forward mode through
+    # the whole loop, at the solved data-set point
+    i0 = int(np.argmin(np.abs(S.ravel() - 1500.0) + np.abs(F.ravel() - op.fuel_mass_kg * 1e6)))
+    c0 = Controls(fuel_mg=jnp.asarray(F.ravel()[i0]), timing_deg=jnp.asarray(-8.0))
+    y0 = jnp.log(jnp.asarray([r.raw[k].ravel()[i0] for k in ("turbo_rpm", "boost_Pa", "p_exhaust_Pa", "T_ivc_K",
+                                                              "residual_fraction")]))
+    J_new = np.asarray(jax.jit(lambda y: model.jacobian(y, c0, S.ravel()[i0]))(y0))
+    J_ref = np.asarray(jax.jit(jax.jacfwd(lambda y: model.residuals(y, (c0, S.ravel()[i0], None))))(y0))
+    jac_err = float(np.max(np.abs(J_new - J_ref)) / np.max(np.abs(J_ref)))
     res = {"grid_points": int(S.size), "converged": int(r.converged.sum()), "compile_plus_first_s": t_first,
            "grid_s": t_grid, "jturbo_points_per_s": S.size / t_grid, "scipy_points": int(k), "scipy_converged": nconv,
            "scipy_s": t_scipy, "scipy_points_per_s": k / t_scipy, "speedup": (S.size / t_grid) / (k / t_scipy),
-           "max_boost_difference_rel": float(max(agree)) if agree else None}
+           "max_boost_difference_rel": float(max(agree)) if agree else None,
+           "structured_jacobian_max_rel_difference": jac_err}
     if a.json:
         print(json.dumps(res))
     else:

@@ -2,7 +2,7 @@
 
 For a square system ``f(y) = 0`` (n small, here 5):
 
-    J_k = df/dy(y_k) (forward mode),  d_k = -J_k^-1 f(y_k),  d_k scaled to max|d_k| <= ``max_step``
+    J_k = df/dy(y_k) (forward mode, or a given ``jac``),  d_k = -J_k^-1 f(y_k),  d_k scaled to max|d_k| <= ``max_step``
     y_{k+1} = y_k + a_k d_k,  a_k = 2^-j the first with ||f(y_k + a d_k)||^2 <= (1 - 1e-4 a) ||f(y_k)||^2
     (Armijo on the merit 1/2 ||f||^2; j <= ``max_halvings``; if none is accepted the smallest step is taken)
 
@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 
 
-def _newton(f, y0, tol, max_iter, max_step, max_halvings):
+def _newton(f, y0, tol, max_iter, max_step, max_halvings, jac=None):
     def merit(y):
         r = f(y)
         return jnp.sum(jnp.where(jnp.isfinite(r), r * r, jnp.inf)), r
@@ -32,7 +32,7 @@ def _newton(f, y0, tol, max_iter, max_step, max_halvings):
 
     def body(state):
         y, r, k = state
-        J = jax.jacfwd(f)(y)
+        J = jax.jacfwd(f)(y) if jac is None else jac(y)
         d = -jnp.linalg.solve(J, r)
         d = jnp.where(jnp.all(jnp.isfinite(d)), d, -r)  # singular Jacobian: a plain residual step
         d = d * jnp.minimum(1.0, max_step / jnp.maximum(jnp.max(jnp.abs(d)), 1e-300))
@@ -55,11 +55,14 @@ def _newton(f, y0, tol, max_iter, max_step, max_halvings):
     return y
 
 
-def newton_root(f, y0, *, tol=1e-12, max_iter=50, max_step=1.0, max_halvings=12):
-    """The root of ``f`` near ``y0`` (module docstring); differentiable by the implicit function theorem."""
+def newton_root(f, y0, *, tol=1e-12, max_iter=50, max_step=1.0, max_halvings=12, jac=None):
+    """The root of ``f`` near ``y0`` (module docstring); differentiable by the implicit function theorem.
+    ``jac``: a function giving df/dy at y for the iterations (default ``jax.jacfwd(f)``; a cheaper one that
+    exploits structure may be passed, it must be the same Jacobian); the derivatives of the root always use
+    ``jax.jacfwd`` of ``f``."""
 
     def solve(g, y):
-        return _newton(g, y, tol, max_iter, max_step, max_halvings)
+        return _newton(g, y, tol, max_iter, max_step, max_halvings, jac)
 
     def tangent_solve(g, b):
         return jnp.linalg.solve(jax.jacfwd(g)(b), b)

@@ -18,7 +18,8 @@ unknowns, controls (:class:`~jturbo.engine.cylinder.Controls`) and engine speed 
 
 The root ``r(y; controls, N) = 0`` is solved by damped Newton with a backtracking (Armijo) line search,
 :func:`jturbo.engine.newton.newton_root` (optimistix's Dogleg/Newton compile 3-8x slower around this loop,
-docs/notes/engine_point.md), from a physically based start (:func:`initial_guess`: a scan of boost and exhaust pressure with the turbo speed
+docs/notes/engine_point.md; its Jacobian by :meth:`OperatingPointModel.jacobian`, the closed cycle differentiated
+along the three unknowns it depends on only), from a physically based start (:func:`initial_guess`: a scan of boost and exhaust pressure with the turbo speed
 from the compressor map, picking the pair that best closes the turbine mass and shaft-power balances);
 derivatives of the solution w.r.t. controls and speed come from the implicit function theorem
 (:func:`jax.lax.custom_root`, no differentiation through the iterations). :meth:`OperatingPointModel.solve`
@@ -149,6 +150,32 @@ class OperatingPointModel:
         controls, speed, scalings = args
         return self.evaluate(y, controls, speed, scalings)[0]
 
+    #: indices of the unknowns the cylinder model depends on (p_im, T_IVC, x_r); turbo speed and exhaust
+    #: pressure enter only after the closed cycle
+    CYLINDER_UNKNOWNS = (1, 3, 4)
+    OTHER_UNKNOWNS = (0, 2)
+
+    def jacobian(self, y, controls, speed_rpm, scalings=None):
+        """d residuals / d y (5 x 5) for the Newton iterations, with the closed cycle differentiated along the
+        three unknowns it depends on only: columns (p_im, T_IVC, x_r) by forward mode through the whole loop
+        (the cycle's primal and three tangents), columns (N_tc, p_em) by forward mode with the cycle's result
+        held (it does not depend on them). The same matrix as ``jax.jacfwd(residuals)``, about a third less
+        cylinder work (the cycle dominates the cost of a residual)."""
+        ic, io = jnp.asarray(self.CYLINDER_UNKNOWNS), jnp.asarray(self.OTHER_UNKNOWNS)
+
+        def through_cylinder(z):
+            yy = y.at[ic].set(z)
+            e = self.engine
+            p_im, T_ivc, x_r = jnp.exp(yy[1]), jnp.exp(yy[3]), jnp.exp(yy[4])
+            cyl = self.cylinder(e, IVCState(p_im, T_ivc, x_r, controls.egr_rate), controls, speed_rpm)
+            cyl = jax.tree_util.tree_map(jnp.asarray, cyl)
+            return self.evaluate(yy, controls, speed_rpm, scalings, cylinder_result=cyl)[0], cyl
+
+        J_c, cyl = jax.jacfwd(through_cylinder, has_aux=True)(y[ic])
+        J_o = jax.jacfwd(lambda w: self.evaluate(y.at[io].set(w), controls, speed_rpm, scalings,
+                                                 cylinder_result=cyl)[0])(y[io])
+        return jnp.zeros((5, 5), y.dtype).at[:, ic].set(J_c).at[:, io].set(J_o)
+
     # ---- start ---------------------------------------------------------------------------------------
     def _turbo_speed_for(self, W_air, p_c, T_amb, p_amb, sc):
         """Turbo speed [rpm] at which the compressor map passes W_air at p_c (monotone scan + interpolation)."""
@@ -197,7 +224,7 @@ class OperatingPointModel:
         """Log-unknowns of one point (traceable, vmappable, differentiable)."""
         y0 = jax.lax.stop_gradient(self.initial_guess(controls, speed_rpm, scalings))
         return newton_root(lambda y: self.residuals(y, (controls, speed_rpm, scalings)), y0, tol=0.01 * self.tol,
-                           max_iter=self.max_steps)
+                           max_iter=self.max_steps, jac=lambda y: self.jacobian(y, controls, speed_rpm, scalings))
 
     def outputs(self, controls: Controls, speed_rpm, scalings=None):
         """Outputs dict of the solved point (differentiable w.r.t. controls and speed, implicit function
