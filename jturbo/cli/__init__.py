@@ -31,7 +31,7 @@ from jturbo.errors import JturboError
 
 #: command modules, in the order ``jturbo --help`` lists them
 _COMMANDS = ("info", "plot", "convert", "families", "fit", "wiebe", "compare", "actuator", "import", "mvem",
-             "cycle", "engine", "cache")
+             "cycle", "engine", "optimize", "cache")
 #: command -> module name, where the command is a Python keyword
 _MODULES = {"import": "import_"}
 
