@@ -19,6 +19,13 @@ engine studies of issue 22 are added by registering a function in :data:`CASES` 
     python benchmarks/optimize.py                 # table
     python benchmarks/optimize.py --json          # one JSON object on stdout
     python benchmarks/optimize.py --case hs71 --instances 64 --repeats 5
+    python benchmarks/optimize.py --study bsfc_min   # an engine study (minutes: compiles the engine model)
+
+``--study NAME``: the whole study (all its cases) by jturbo (:func:`jturbo.studies.run.run_study`: one
+vmapped SQP call; wall = a second, compiled call of the solve, compile reported apart) and by a loop of
+SLSQP over the cases on the same calibration problem (same scaled objective and constraints, same start)
+with 2-point finite differences, on the same model compiled for one point (so SciPy pays no padding).
+Model evaluations are counted in model points (:class:`jturbo.studies.served_model.ServedModel`).
 """
 
 from __future__ import annotations
@@ -225,6 +232,86 @@ def table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def bench_study(name: str, data_root=None, say=print) -> dict:
+    """jturbo vs SciPy SLSQP (FD) on a whole engine study (module docstring)."""
+    from jturbo.optimize import SQPOptions, calibration_problem
+    from jturbo.studies import cng
+    from jturbo.studies.run import build_model, calibration_model, run_study
+    from jturbo.studies.spec import load_study
+
+    spec = load_study(name, data_root=data_root)
+    nc = len(spec.cases)
+    model, sm = build_model(spec, nc, say)
+    run = run_study(spec, say, served=sm)
+    cp, params = run.problem, run.params
+    options = SQPOptions(tol=spec.tol, max_iter=spec.max_iter)
+    n0 = (sm.points_evaluated, sm.points_differentiated)
+    t0 = time.perf_counter()
+    res = cp.solve(params, options=options)
+    jax.block_until_ready(res)
+    wall_jt = time.perf_counter() - t0
+    jt = {"converged": int(np.sum(np.asarray(res.converged))), "iterations": np.asarray(res.iterations).tolist(),
+          "points_evaluated": sm.points_evaluated - n0[0], "points_differentiated": sm.points_differentiated - n0[1],
+          "calls": None, "wall_s": wall_jt, "compile_and_first_solve_s": run.result["timing_s"]["solve"],
+          "objective": [c["objective_opt"] for c in run.result["cases"]],
+          "kkt": np.asarray(res.kkt_residual).tolist()}
+    say("SciPy: compiling the model for one point")
+    sm1 = cng.served(model, 1)
+    cp1 = calibration_problem(spec.optimisation, calibration_model(sm1), cng.CONTROLS, jnp.zeros(3), path=spec.path)
+    prob = cp1.problem()
+    names = cp1.control_names
+    scale = np.array([c.scale for c in cp1.controls])
+    bounds = [(c.lower / c.scale, c.upper / c.scale) for c in cp1.controls]
+    f = jax.jit(lambda u, p: prob.objective(u, p))
+    g = jax.jit(lambda u, p: prob.inequality(u, p))
+    keys = ("model", "base", "f_scale", "limit", "scale")
+
+    def p_of(i):
+        return {k: jax.tree_util.tree_map(lambda a: np.asarray(a)[i], params[k]) for k in keys}
+
+    def u_of(x):
+        return {n: x[j] * scale[j] for j, n in enumerate(names)}
+
+    f(u_of(np.array([c.lower / c.scale for c in cp1.controls])), p_of(0))  # compile (one point)
+    g(u_of(np.array([c.lower / c.scale for c in cp1.controls])), p_of(0))
+    n1 = sm1.points_evaluated
+    t0 = time.perf_counter()
+    out = []
+    for i in range(nc):
+        p = p_of(i)
+        x0 = np.array([params["base"][n][i] for n in names]) / scale
+        out.append(minimize(lambda x: float(f(u_of(x), p)), x0, method="SLSQP", bounds=bounds,
+                            constraints=[{"type": "ineq", "fun": lambda x: -np.asarray(g(u_of(x), p))}],
+                            options={"ftol": 1e-10, "maxiter": 300}))
+    wall_sp = time.perf_counter() - t0
+    obj_sp = [float(r.fun) * float(params["f_scale"][i]) for i, r in enumerate(out)]
+    sp = {"converged": int(sum(bool(r.success) for r in out)), "iterations": [int(r.nit) for r in out],
+          "points_evaluated": sm1.points_evaluated - n1, "wall_s": wall_sp, "objective": obj_sp,
+          "messages": [str(r.message) for r in out],
+          "controls": [{n: float(r.x[j] * scale[j]) for j, n in enumerate(names)} for r in out]}
+    rel = [abs(a - b) / abs(b) for a, b in zip(jt["objective"], obj_sp)]
+    return {"benchmark": "optimize-study", "study": name, "cases": [c["name"] for c in spec.cases],
+            "jturbo": jt, "scipy_slsqp_fd": sp, "objective_rel_diff": rel, "speedup_wall": wall_sp / wall_jt,
+            "result": run.result,
+            "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "loadavg": list(os.getloadavg()),
+                        "jax": jax.__version__, "device": str(jax.devices()[0])}}
+
+
+def study_table(r: dict) -> str:
+    j, s = r["jturbo"], r["scipy_slsqp_fd"]
+    n = len(r["cases"])
+    lines = [f"study {r['study']} ({n} cases)",
+             f"  jturbo SQP (vmapped): converged {j['converged']}/{n}, iterations {j['iterations']}, model points "
+             f"{j['points_evaluated']} (of which differentiated {j['points_differentiated']}), wall {j['wall_s']:.2f} s "
+             f"(compile + first solve {j['compile_and_first_solve_s']:.1f} s)",
+             f"  SciPy SLSQP FD (loop): converged {s['converged']}/{n}, iterations {s['iterations']}, model points "
+             f"{s['points_evaluated']}, wall {s['wall_s']:.2f} s",
+             f"  speedup {r['speedup_wall']:.1f}x; objective rel. diff per case "
+             + ", ".join(f"{d:.1e}" for d in r["objective_rel_diff"]),
+             f"  (load average {r['machine']['loadavg'][0]:.1f} on {r['machine']['cpus']} CPUs)"]
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--case", action="append", choices=sorted(CASES), help="a case (repeatable; default: all)")
@@ -232,7 +319,21 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=22)
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ap.add_argument("--study", help="an engine study instead of the HS cases: bsfc_min")
     args = ap.parse_args(argv)
+    if args.study:
+        from jturbo.runtime import enable_cache
+
+        enable_cache()
+        t0 = time.perf_counter()
+        report = bench_study(args.study, say=lambda m: print(f"[{time.perf_counter() - t0:7.1f} s] {m}",
+                                                             file=sys.stderr, flush=True))
+        if args.json:
+            json.dump(report, sys.stdout, indent=1)
+            sys.stdout.write("\n")
+        else:
+            print(study_table(report))
+        return 0
     report = bench(args.case or list(CASES), args.instances, args.repeats, args.seed)
     if args.json:
         json.dump(report, sys.stdout, indent=1)

@@ -65,9 +65,12 @@ def repository_data() -> Path:
 #: the built-in study 2 (spec 07 (3.7)): BSFC-min of the Cursor 8 CNG engine with |dBT| <= 1 % and
 #: TLF/TLF_ref <= 0.85, the five cases of the thesis; base: spark 10 deg BTDC (retarded, knock-safe),
 #: no EGR, stoichiometric, throttle open, the wastegate set for the torque. Map paths: the repository's data/.
+#: Wastegate area 1.2e-3 m^2 (twice the engine_point tests'): with the throttle open the wastegate alone
+#: sets the load, and with 6e-4 m^2 fully open the engine still gives ~640 N m at 1500 rpm (> 600 N m).
 BSFC_MIN: dict = {
     "study": "bsfc_min",
     "description": "BSFC-min of the IVECO Cursor 8 CNG engine (spec 07 (3.7)): |dBT| <= 1 %, TLF/TLF_ref <= 0.85",
+    "engine": {"wastegate_area_m2": 1.2e-3},
     "maps": {"compressor": "maps/canonical/gt35v_compressor.csv",
              "turbine": "maps/canonical/turbotools_fixed_turbine.csv",
              "compressor_scaling": [1.0, 1.0], "turbine_scaling": [0.8, 1.8]},
@@ -237,6 +240,8 @@ def load_study(source: str | Path | Mapping, *, data_root: Path | None = None) -
             raise _err(f"duplicate case name '{case['name']}'", path, f"{where}.name", "unique names")
         seen.add(case["name"])
         cases.append(case)
+    opt = {k: raw[k] for k in ("objective", "controls", "constraints") if k in raw}
+    check_optimisation(opt, path)
     # solver
     sol = _tab(raw.get("solver", {}), "solver", path, _SOLVER)
     tol = _num(sol.get("tol", 1e-7), "solver.tol", path, positive=True)
@@ -254,8 +259,6 @@ def load_study(source: str | Path | Mapping, *, data_root: Path | None = None) -
         for x in s:
             if not 0.0 <= _num(x, f"solver.starts[{j}]", path) <= 1.0:
                 raise _err(f"{x!r}", path, f"solver.starts[{j}]", "fractions in [0, 1] of each control's range")
-    opt = {k: raw[k] for k in ("objective", "controls", "constraints") if k in raw}
-    check_optimisation(opt, path)
     return StudySpec(kind, path.stem if path else str(source if isinstance(source, str) else kind),
                      str(raw.get("description", "")), engine, paths["compressor"], paths["turbine"],
                      scal["compressor_scaling"], scal["turbine_scaling"], families["compressor"], families["turbine"],
