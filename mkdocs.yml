@@ -74,6 +74,7 @@ nav:
       - "jturbo mvem": guide/mvem.md
       - "jturbo cycle": guide/cycle.md
       - "jturbo engine": guide/engine.md
+      - "jturbo optimize": guide/optimize.md
       - "jturbo cache": guide/cache.md
       # a new command gets its page guide/<command>.md here, in the order of `jturbo --help`
       # (docs/development.md, "Adding a command's page")
@@ -120,6 +121,7 @@ nav:
       - Wastegate actuator: notebooks/wastegate_actuator.ipynb
       - MVEM boost loop: notebooks/mvem_boost_loop.ipynb
       - Multi-zone diesel cycle: notebooks/multizone_diesel.ipynb
+      - Calibration optimisation: notebooks/calibration_optimisation.ipynb
   - Notes:
       - notes/index.md
       - MLS family: notes/compressor_mls.md
