@@ -65,8 +65,9 @@ def repository_data() -> Path:
 #: the built-in study 2 (spec 07 (3.7)): BSFC-min of the Cursor 8 CNG engine with |dBT| <= 1 % and
 #: TLF/TLF_ref <= 0.85, the five cases of the thesis; base: spark 10 deg BTDC (retarded, knock-safe),
 #: no EGR, stoichiometric, throttle open, the wastegate set for the torque. Map paths: the repository's data/.
-#: Wastegate area 1.2e-3 m^2 (twice the engine_point tests'): with the throttle open the wastegate alone
-#: sets the load, and with 6e-4 m^2 fully open the engine still gives ~640 N m at 1500 rpm (> 600 N m).
+#: Wastegate area 1.2e-3 m^2 (twice the engine_point tests'). The model has no throttle: the lowest torque
+#: is that of the engine with the wastegate fully open (about naturally aspirated, ~634 N m at 1500 rpm,
+#: spark 10 deg, no EGR), so the base of the 600 N m case carries 15 % EGR to get below it.
 BSFC_MIN: dict = {
     "study": "bsfc_min",
     "description": "BSFC-min of the IVECO Cursor 8 CNG engine (spec 07 (3.7)): |dBT| <= 1 %, TLF/TLF_ref <= 0.85",
@@ -77,7 +78,7 @@ BSFC_MIN: dict = {
     "families": {"compressor": "canova", "turbine": "canova_turbine"},
     "base": {"spark_deg": 10.0, "egr": 0.0, "lambda": 1.0},
     "cases": [
-        {"name": "1500rpm_600Nm", "speed_rpm": 1500.0, "torque_Nm": 600.0},
+        {"name": "1500rpm_600Nm", "speed_rpm": 1500.0, "torque_Nm": 600.0, "egr": 0.15},
         {"name": "1500rpm_800Nm", "speed_rpm": 1500.0, "torque_Nm": 800.0},
         {"name": "1500rpm_1100Nm", "speed_rpm": 1500.0, "torque_Nm": 1100.0},
         {"name": "1700rpm_1100Nm", "speed_rpm": 1700.0, "torque_Nm": 1100.0},

@@ -64,9 +64,10 @@ def test_base_calibration_hits_the_torque_and_matches_the_analytic_wastegate(stu
         assert abs(b["torque_Nm"] / case["torque_Nm"] - 1) < 2e-3
         # surrogate torque is linear in boost: solve it for the wastegate directly
         N = case["speed_rpm"]
-        eta = 0.40 - 6e-4 * (case["spark_deg"] - 15.0) ** 2
+        e = case["egr"]
+        eta = 0.40 - 6e-4 * (case["spark_deg"] - 15.0 - 40.0 * e) ** 2 + 0.03 * e - 0.15 * e ** 2
         omega = N * np.pi / 30
-        boost = (case["torque_Nm"] + 60.0) * omega / (eta * 6 * 0.5 * N / 1000.0 / 1000.0 * 47e6)
+        boost = (case["torque_Nm"] + 60.0) * omega / (eta * 6 * 0.5 * (1 - e) * N / 1000.0 / 1000.0 * 47e6)
         assert abs(b["wastegate"] - (1 - (boost - 1) / 2.2)) < 2e-3
 
 
