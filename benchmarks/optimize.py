@@ -232,8 +232,9 @@ def table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def bench_study(name: str, data_root=None, say=print) -> dict:
-    """jturbo vs SciPy SLSQP (FD) on a whole engine study (module docstring)."""
+def bench_study(name: str, data_root=None, say=print, write=None) -> dict:
+    """jturbo vs SciPy SLSQP (FD) on a whole engine study (module docstring); ``write``: also write the
+    study's result folder there (:mod:`jturbo.studies.report`, through jturbo.io.output_folder)."""
     from jturbo.optimize import SQPOptions, calibration_problem
     from jturbo.studies import cng
     from jturbo.studies.run import build_model, calibration_model, run_study
@@ -243,6 +244,16 @@ def bench_study(name: str, data_root=None, say=print) -> dict:
     nc = len(spec.cases)
     model, sm = build_model(spec, nc, say)
     run = run_study(spec, say, served=sm)
+    if write is not None:
+        from pathlib import Path
+
+        from jturbo.io.output_folder import output_folder
+        from jturbo.studies.report import write_result_folder
+
+        with output_folder(Path(write), inputs=[spec.compressor_map, spec.turbine_map],
+                           command=f"benchmarks/optimize.py --study {name} --write {write}") as tmp:
+            write_result_folder(tmp, run.result, run.histories, spec.resolved_source())
+        say(f"study result folder written to {write}")
     cp, params = run.problem, run.params
     options = SQPOptions(tol=spec.tol, max_iter=spec.max_iter)
     n0 = (sm.points_evaluated, sm.points_differentiated)
@@ -320,6 +331,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=22)
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ap.add_argument("--study", help="an engine study instead of the HS cases: bsfc_min")
+    ap.add_argument("--write", metavar="DIR", help="with --study: also write the study's result folder to DIR")
     args = ap.parse_args(argv)
     if args.study:
         from jturbo.runtime import enable_cache
@@ -327,7 +339,7 @@ def main(argv=None) -> int:
         enable_cache()
         t0 = time.perf_counter()
         report = bench_study(args.study, say=lambda m: print(f"[{time.perf_counter() - t0:7.1f} s] {m}",
-                                                             file=sys.stderr, flush=True))
+                                                             file=sys.stderr, flush=True), write=args.write)
         if args.json:
             json.dump(report, sys.stdout, indent=1)
             sys.stdout.write("\n")

@@ -23,7 +23,7 @@ from typing import Callable
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.optimize import SQPOptions, calibration_problem
+from jturbo.optimize import OptimizeInputError, SQPOptions, calibration_problem
 from jturbo.studies import cng
 from jturbo.studies.spec import StudySpec
 
@@ -133,14 +133,18 @@ def run_study(spec: StudySpec, say: Callable[[str], None] = lambda m: None, *, s
         say(f"re-solving from {len(spec.starts)} other start(s)")
         t2 = time.perf_counter()
         for s in spec.starts:
-            u0 = {ctl.name: np.full(nc, ctl.lower + f * (ctl.upper - ctl.lower)) for ctl, f in zip(problem.controls, s)}
-            r2 = problem.solve(params, starts=u0, options=options)
+            u0, moved = _finite_starts(sm, problem, params, P, s)
+            try:
+                r2 = problem.solve(params, starts=u0, options=options)
+            except OptimizeInputError as e:  # a start still without a steady state: reported, not raised
+                multistart.append({"case": None, "start_fractions": s, "error": str(e), "same_optimum": False})
+                continue
             rep2 = problem.report(r2, params)
             for i, (case, other) in enumerate(zip(cases, rep2)):
                 dmax = max(abs(other["controls_opt"][ctl.name] - case["controls_opt"][ctl.name]) / (ctl.upper - ctl.lower)
                            for ctl in problem.controls)
                 dobj = abs(other["objective_opt"] - case["objective_opt"]) / abs(case["objective_opt"])
-                multistart.append({"case": case["case"], "start_fractions": s,
+                multistart.append({"case": case["case"], "start_fractions": s, "start_moved_toward_base": int(moved[i]),
                                    "start": {k: float(v[i]) for k, v in u0.items()}, "converged": other["converged"],
                                    "controls_opt": other["controls_opt"], "objective_opt": other["objective_opt"],
                                    "max_control_difference_of_range": dmax, "objective_difference_rel": dobj,
@@ -163,6 +167,31 @@ def run_study(spec: StudySpec, say: Callable[[str], None] = lambda m: None, *, s
     }
     say(f"done in {timing['total']:.1f} s")
     return StudyRun(result, histories, problem, params, sm, tlf)
+
+
+#: a start where the model has no steady state is moved halfway to the base calibration, at most this often
+START_HALVINGS = 6
+
+
+def _finite_starts(sm, problem, params, P, fractions):
+    """Starts at the given fractions of each control's range; per case, where the model gives no finite
+    objective or constraint output there (no steady state), the start is moved halfway toward the base
+    calibration (at most :data:`START_HALVINGS` times; the count is reported)."""
+    nc = P.shape[0]
+    base = {n: np.asarray(v, float) for n, v in params["base"].items()}
+    target = {c.name: np.full(nc, c.lower + f * (c.upper - c.lower)) for c, f in zip(problem.controls, fractions)}
+    needed = [problem.objective.output] + [c.output for c in problem.constraints]
+    moved = np.zeros(nc, int)
+    for _ in range(START_HALVINGS + 1):
+        full = dict(base)
+        full.update({n: base[n] + 0.5 ** moved * (target[n] - base[n]) for n in target})
+        out = _outputs_at(sm, full, P)
+        bad = ~np.all(np.stack([np.isfinite(out[k]) for k in needed]), axis=0)
+        if not bad.any():
+            break
+        moved = moved + bad
+    u0 = {n: base[n] + 0.5 ** moved * (target[n] - base[n]) for n in target}
+    return u0, moved
 
 
 def _num(v):
