@@ -135,6 +135,7 @@ nav:
       - MVEM / VEP4: notes/mvem_vep4.md
       - MVEM transients, loop, benchmark: notes/mvem.md
       - Constrained optimiser: notes/optimize.md
+      - Calibration studies: notes/optimize_studies.md
       - Latency (2026-12-22): notes/2026-12-22-latency.md
       - Data copy: notes/data_copy.md
       - Wastegate Dahl refit: notes/wastegate_dahl_refit.md
