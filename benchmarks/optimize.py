@@ -13,8 +13,8 @@ constraint function, finite-difference calls included), wall time, and the large
 difference between the two over the instances. Other processes may share the CPU: the load average
 is recorded.
 
-A case is a :class:`Case` (a :class:`jturbo.optimize.Problem`, batched starts and parameters): the
-engine studies of issue 22 are added by registering a function in :data:`CASES` that builds one.
+A case is a :class:`Case` (a :class:`jturbo.optimize.Problem`, batched starts and parameters), registered
+in :data:`CASES`; the engine studies of issue 22 run with ``--study`` (below).
 
     python benchmarks/optimize.py                 # table
     python benchmarks/optimize.py --json          # one JSON object on stdout
