@@ -45,12 +45,12 @@ def test_served_model_gives_the_exact_jacobian_under_vmap_and_grad(served):
     rng = np.random.default_rng(3)
     U = np.column_stack([rng.uniform(5, 35, 3), rng.uniform(0, 0.3, 3), rng.uniform(0, 1, 3), np.ones(3)])
     P = np.column_stack([np.full(3, 1500.0), np.full(3, 0.8), np.ones(3)])
-    direct = jax.vmap(jax.jacfwd(surrogate))(jnp.asarray(U), jnp.asarray(P))
+    direct = jax.jit(jax.vmap(jax.jacfwd(surrogate)))(jnp.asarray(U), jnp.asarray(P))
     fwd = jax.jit(jax.vmap(jax.jacfwd(served.evaluate)))(U, P)
     rev = jax.jit(jax.vmap(jax.jacrev(served.evaluate)))(U, P)
     np.testing.assert_allclose(fwd, direct, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(rev, direct, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(jax.jit(jax.vmap(served.evaluate))(U, P), jax.vmap(surrogate)(U, P), rtol=1e-14)
+    np.testing.assert_allclose(jax.jit(jax.vmap(served.evaluate))(U, P), jax.vmap(_SURROGATE)(U, P), rtol=1e-14)
 
 
 def test_tlf_fit_recovers_the_wall_heat_exponents(served):
