@@ -74,6 +74,7 @@ nav:
       - "jturbo mvem": guide/mvem.md
       - "jturbo cycle": guide/cycle.md
       - "jturbo engine": guide/engine.md
+      - "jturbo optimize": guide/optimize.md
       - "jturbo cache": guide/cache.md
       # a new command gets its page guide/<command>.md here, in the order of `jturbo --help`
       # (docs/development.md, "Adding a command's page")
@@ -121,6 +122,7 @@ nav:
       - MVEM boost loop: notebooks/mvem_boost_loop.ipynb
       - Multi-zone diesel cycle: notebooks/multizone_diesel.ipynb
       - Engine operating point: notebooks/engine_operating_point.ipynb
+      - Calibration optimisation: notebooks/calibration_optimisation.ipynb
   - Notes:
       - notes/index.md
       - MLS family: notes/compressor_mls.md
@@ -134,6 +136,7 @@ nav:
       - MVEM / VEP4: notes/mvem_vep4.md
       - MVEM transients, loop, benchmark: notes/mvem.md
       - Constrained optimiser: notes/optimize.md
+      - Calibration studies: notes/optimize_studies.md
       - Latency (2026-12-22): notes/2026-12-22-latency.md
       - Actuator on unknown plants (2026-12-22): notes/2026-12-22-actuator-flexible.md
       - Data copy: notes/data_copy.md
