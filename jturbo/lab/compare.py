@@ -66,6 +66,7 @@ from typing import Callable
 from jturbo.lab import parallel
 from jturbo.lab.comparison import (  # noqa: F401  (the comparison's types, tables and ranking, re-exported)
     DIRECTIONS,
+    RANK_BY,
     EXTRAPOLATION_PROTOCOLS,
     LOUD_CHECKS,
     METRIC_COLUMNS,
@@ -103,6 +104,7 @@ from jturbo.maps import AbstractMap
 
 def compare(m: AbstractMap, families="all", protocols="all", *, direction: str = "auto", batch: bool = True,
             progress: bool = False, sanity: Callable | None | str = "default", curves: bool = True,
+            bands: bool = True, rank_by: str = "score", physics_weight: float = 0.0,
             workers: int = 1, executor=None, **plan_options) -> Comparison:
     """Fit every family under every protocol on map ``m`` and judge them (see the module docstring).
 
@@ -117,6 +119,12 @@ def compare(m: AbstractMap, families="all", protocols="all", *, direction: str =
         sanity: ``sanity(fit, map, grid) -> [{"check", "value", "passed", "message"?}, ...]`` adding
             sanity scores; ``"default"`` uses :func:`default_sanity`; ``None`` only the lab's own check.
         curves: compute the numbers the figures draw (:mod:`jturbo.lab.curves`) right after each family.
+        bands: judge the 90 % prediction bands of every fold fit (:mod:`jturbo.lab.calibration`: metrics
+            rows ``coverage_90``, ``band_width``, ``interval_score`` with the number in ``value``).
+        rank_by: ``"score"`` (mean RMS orthogonal distance) or ``"interval"`` (mean interval score of the
+            bands) orders the ranking.
+        physics_weight: fit every family with the physics penalties of spec 02 §2.8 at this weight
+            (0: the plain fits; recorded in ``settings``).
         workers: > 1 runs one family per task in that many spawned processes (:mod:`jturbo.lab.parallel`);
             the result is the same. (``jturbo compare`` instead shares the families between this
             process and one helper process: :func:`jturbo.lab.parallel.compare_shared`.)
@@ -124,10 +132,12 @@ def compare(m: AbstractMap, families="all", protocols="all", *, direction: str =
         **plan_options: passed to :func:`jturbo.lab.protocols.plan` (``min_fit_lines``, grid options).
     """
     if executor is not None or workers > 1:
-        options = dict(direction=direction, batch=batch, sanity=sanity, curves=curves, **plan_options)
+        options = dict(direction=direction, batch=batch, sanity=sanity, curves=curves, bands=bands,
+                       rank_by=rank_by, physics_weight=physics_weight, **plan_options)
         if executor is not None:
             return parallel.compare_parallel(m, families, protocols, executor=executor, progress=progress, **options)
         with parallel.make_executor(workers) as ex:
             return parallel.compare_parallel(m, families, protocols, executor=ex, progress=progress, **options)
     return compare_in_process(m, families, protocols, direction=direction, batch=batch, progress=progress,
-                              sanity=sanity, curves=curves, **plan_options)
+                              sanity=sanity, curves=curves, bands=bands, rank_by=rank_by,
+                              physics_weight=physics_weight, **plan_options)

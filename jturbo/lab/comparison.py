@@ -27,7 +27,8 @@ from jturbo.maps import AbstractMap
 from jturbo.resources import InsufficientMemoryError, check_fit_memory
 
 METRIC_KEYS = ("family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n")
-METRIC_COLUMNS = METRIC_KEYS + ("status", "message", "converged", "n_fits")
+#: ``value``: the number of the band-calibration rows (:mod:`jturbo.lab.calibration`; NaN in the others)
+METRIC_COLUMNS = METRIC_KEYS + ("status", "message", "converged", "n_fits", "value")
 SANITY_KEYS = ("family", "check", "value", "passed")
 SANITY_COLUMNS = SANITY_KEYS + ("status", "message")
 RESIDUAL_COLUMNS = ("family", "protocol", "fold", "point", "line", "speed", "flow", "ratio", "output", "error")
@@ -36,6 +37,8 @@ STATUSES = ("ok", "degenerate", "failed", "not_applicable")
 #: statuses of a sanity row (see the module docstring)
 SANITY_STATUSES = ("ok", "violated", "degenerate", "failed", "not_applicable")
 DIRECTIONS = ("auto", "I", "II")
+#: what the ranking orders by (:func:`ranking_table`)
+RANK_BY = ("score", "interval")
 
 
 class CompareError(JturboError, ValueError):
@@ -209,9 +212,10 @@ class Comparison:
             raise KeyError(f"no fit of '{family}' under protocol '{protocol}'")
         return folds[fold].fit
 
-    def ranking(self) -> pd.DataFrame:
-        """One row per family, best first (see the module docstring for the rule)."""
-        return ranking_table(self)
+    def ranking(self, rank_by: str | None = None) -> pd.DataFrame:
+        """One row per family, best first (see the module docstring for the rule; ``rank_by``: ``"score"``
+        or ``"interval"``, default the comparison's ``settings["rank_by"]``)."""
+        return ranking_table(self, rank_by)
 
     def to_json_dict(self) -> dict:
         """``{"metrics": [...], "sanity": [...], "protocols": [...], "failures": [...], "ranking": [...],
@@ -249,9 +253,11 @@ def _message(e: BaseException) -> str:
     return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
-def _fit_one(family, sub: AbstractMap, direction: str):
+def _fit_one(family, sub: AbstractMap, direction: str, physics_weight: float = 0.0):
     from jturbo.compressor.memo import fit_once
 
+    if physics_weight > 0:  # the penalised fit (spec 02 §2.8); weight 0 is the plain fit, unchanged
+        return fit_once(family, sub, direction, physics_weight=physics_weight)
     return fit_once(family, sub, direction)
 
 
@@ -265,7 +271,7 @@ def _check_fit(fit) -> str | None:
 
 
 def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Split]], direction: str,
-                batch: bool) -> FamilyRun:
+                batch: bool, physics_weight: float = 0.0) -> FamilyRun:
     run = FamilyRun(entry.name, entry.family, None)
     if entry.family is None:
         run.error = entry.error
@@ -282,7 +288,7 @@ def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Spli
         return run
     t0 = time.perf_counter()
     fits: list[FoldFit] | None = None
-    if batch and m.kind == "compressor" and len(splits) > 1:
+    if batch and m.kind == "compressor" and len(splits) > 1 and physics_weight == 0:
         from jturbo.lab import batched
 
         mode = batched.batch_mode(entry.family)
@@ -311,7 +317,7 @@ def _run_family(entry: FamilyEntry, m: AbstractMap, splits: list[tuple[str, Spli
                 warnings.simplefilter("always")
                 try:
                     misses = memo.stats()["misses"]
-                    f = _fit_one(entry.family, m.select(s.fit), fit_dir)
+                    f = _fit_one(entry.family, m.select(s.fit), fit_dir, physics_weight)
                     reused += memo.stats()["misses"] == misses  # no new fit: an equal training set's
                     fits.append(FoldFit(s, f, _check_fit(f), time.perf_counter() - t1))
                 except Exception as e:  # a failing family is reported, never fatal
@@ -345,7 +351,7 @@ def degenerate_message(reasons: list[str], keep: int = 3) -> str:
 def _row(family, protocol, output, status, message="", stats=None, converged=None, n_fits=0) -> dict:
     stats = stats or {"mean_pct": np.nan, "std_pct": np.nan, "rms_pct": np.nan, "max_pct": np.nan, "n": 0}
     return {"family": family, "protocol": protocol, "output": output, **stats, "status": status,
-            "message": message, "converged": converged, "n_fits": n_fits}
+            "message": message, "converged": converged, "n_fits": n_fits, "value": np.nan}
 
 
 def _judge_protocol(run: FamilyRun, m: AbstractMap, protocol: str, plan: Plan, norm, cache: dict,
@@ -528,7 +534,8 @@ def default_sanity() -> Callable | None:
 # ---- the main entry point -------------------------------------------------------------------------------
 def compare_in_process(m: AbstractMap, families="all", protocols="all", *, direction: str = "auto",
                        batch: bool = True, progress: bool = False, sanity: Callable | None | str = "default",
-                       curves: bool = True, **plan_options) -> Comparison:
+                       curves: bool = True, bands: bool = True, rank_by: str = "score",
+                       physics_weight: float = 0.0, **plan_options) -> Comparison:
     """:func:`jturbo.lab.compare.compare` in this process (the arguments are that function's)."""
     from tqdm import tqdm
 
@@ -539,6 +546,14 @@ def compare_in_process(m: AbstractMap, families="all", protocols="all", *, direc
     m = load_map(m)
     if direction not in DIRECTIONS:
         raise CompareError(f"direction must be one of {', '.join(DIRECTIONS)}, got {direction!r}")
+    if rank_by not in RANK_BY:
+        raise CompareError(f"rank_by must be one of {', '.join(RANK_BY)}, got {rank_by!r}")
+    try:
+        physics_weight = float(physics_weight)
+    except (TypeError, ValueError):
+        raise CompareError(f"physics_weight must be a number >= 0, got {physics_weight!r}") from None
+    if not (np.isfinite(physics_weight) and physics_weight >= 0):
+        raise CompareError(f"physics_weight must be a finite number >= 0, got {physics_weight!r}")
     protocol_names = resolve_protocols(protocols)
     entries = resolve_families(m.kind, families)
     sanity_fn = default_sanity() if sanity == "default" else sanity
@@ -562,7 +577,7 @@ def compare_in_process(m: AbstractMap, families="all", protocols="all", *, direc
         with reuse_fits():  # equal training sets (drop_lowest = loso of the lowest line, ...) fitted once
             for entry in entries:
                 bar.set_postfix_str(f"{entry.name}: fitting {len(splits)} splits")
-                run = _run_family(entry, m, splits, direction, batch)
+                run = _run_family(entry, m, splits, direction, batch, physics_weight)
                 if "in_map" in run.folds and "physics" in plan_map:
                     run.folds["physics"] = run.folds["in_map"]
                 runs[entry.name] = run
@@ -576,6 +591,11 @@ def compare_in_process(m: AbstractMap, families="all", protocols="all", *, direc
                     else:
                         _judge_protocol(run, m, p, plan_map[p], norm, cache, rows, residual_rows, failures)
                     bar.update(1)
+                if bands:
+                    from jturbo.lab.calibration import band_rows
+
+                    bar.set_postfix_str(f"{entry.name}: bands")
+                    rows += band_rows(run, m, plan_map, row=_row)
                 if curves:
                     from jturbo.lab.curves import family_curves
 
@@ -594,7 +614,8 @@ def compare_in_process(m: AbstractMap, families="all", protocols="all", *, direc
     residuals = pd.DataFrame(residual_rows, columns=list(RESIDUAL_COLUMNS))
     timings["total_s"] = time.perf_counter() - t_start
     settings = {"families": [e.name for e in entries], "protocols": list(protocol_names), "direction": direction,
-                "batch": batch, "normalisation": {"flow_span": norm.flow_span, "ratio_span": norm.ratio_span},
+                "batch": batch, "bands": bool(bands), "rank_by": rank_by, "physics_weight": physics_weight,
+                "normalisation": {"flow_span": norm.flow_span, "ratio_span": norm.ratio_span},
                 "plan_options": dict(plan_options),
                 "family_options": {e.name: dict(e.options) for e in entries if e.by_name and e.options},
                 "sanity": getattr(sanity_fn, "__module__", None) if sanity_fn is not None else None}
@@ -638,7 +659,7 @@ def family_status(c: Comparison, fam: str) -> tuple[str, str]:
     return "ok", ""
 
 
-def ranking_table(c: Comparison) -> pd.DataFrame:
+def ranking_table(c: Comparison, rank_by: str | None = None) -> pd.DataFrame:
     """One row per family, best first: ``rank, family, status, score, in_map dist``, then per point
     protocol ``<protocol> err`` (RMS of the pressure-ratio error [%] for Model II fits, of the flow error
     for Model I fits and turbines) and ``<protocol> eff`` (RMS efficiency error [points]), ``sanity``
@@ -652,7 +673,15 @@ def ranking_table(c: Comparison) -> pd.DataFrame:
     families (e.g. a Model II-only family under ``direction="I"``: never fitted). ``score`` is the mean
     over the extrapolation protocols of the RMS orthogonal distance of the ``ok`` and ``degenerate``
     results (a degenerate result's number is finite; it stays in the score instead of being dropped,
-    which would let a family look better by failing), ``<protocol> err``/``eff`` likewise."""
+    which would let a family look better by failing), ``<protocol> err``/``eff`` likewise.
+
+    ``interval``: the mean over the extrapolation protocols of the pressure-ratio interval score of the
+    90 % bands (:mod:`jturbo.lab.calibration`, % of Pi; NaN without band rows) and ``coverage``: the
+    mean of their coverage. ``rank_by="interval"`` orders each status group by ``interval`` instead of
+    ``score`` (default: ``c.settings["rank_by"]``, else ``"score"``)."""
+    rank_by = rank_by or c.settings.get("rank_by", "score")
+    if rank_by not in RANK_BY:
+        raise CompareError(f"rank_by must be one of {', '.join(RANK_BY)}, got {rank_by!r}")
     mt, sn = c.metrics, c.sanity
     rows = []
     for fam in c.families:
@@ -664,8 +693,13 @@ def ranking_table(c: Comparison) -> pd.DataFrame:
         extra = od[od.protocol.isin(EXTRAPOLATION_PROTOCOLS)]
         score = float(extra.rms_pct.mean()) if len(extra) else np.nan
         in_map = od[od.protocol == "in_map"].rms_pct
+        bands = mt[(mt.family == fam) & (mt.status == "ok") & mt.protocol.isin(EXTRAPOLATION_PROTOCOLS)]
+        iv = bands[bands.output == "interval_score"]["value"] if "value" in bands.columns else bands.iloc[0:0]
+        cv = bands[bands.output.astype(str).str.match(r"^coverage_\d+$")]["value"] if "value" in bands.columns else iv
+        interval = float(iv.mean()) if len(iv) else np.nan
         row = {"family": fam, "status": status, "score": score,
-               "in_map dist": float(in_map.iloc[0]) if len(in_map) else np.nan}
+               "in_map dist": float(in_map.iloc[0]) if len(in_map) else np.nan,
+               "interval": interval, "coverage": float(cv.mean()) if len(cv) else np.nan}
         for p in c.protocols:
             if p == "physics":
                 continue
@@ -675,7 +709,8 @@ def ranking_table(c: Comparison) -> pd.DataFrame:
         s = sn[(sn.family == fam) & sn.passed.notna()]
         row["sanity"] = f"{int((s.passed == True).sum())}/{len(s)}" if len(s) else "-"  # noqa: E712
         row["reason"] = reason
-        key = (RANKING_STATUSES.index(status), not np.isfinite(score), score if np.isfinite(score) else 0.0,
+        by = interval if rank_by == "interval" else score
+        key = (RANKING_STATUSES.index(status), not np.isfinite(by), by if np.isfinite(by) else 0.0,
                row["in_map dist"] if np.isfinite(row["in_map dist"]) else np.inf)
         rows.append((key, row))
     rows.sort(key=lambda kr: kr[0])
@@ -692,14 +727,17 @@ def ranking_records(c: Comparison) -> list[dict]:
     out = []
     for r in ranking_table(c).to_dict("records"):
         sc = r["score"]
+        iv, cv = r.get("interval", np.nan), r.get("coverage", np.nan)
         out.append({"rank": None if r["rank"] is None else int(r["rank"]), "family": r["family"],
-                    "status": r["status"], "score": float(sc) if np.isfinite(sc) else None, "reason": r["reason"]})
+                    "status": r["status"], "score": float(sc) if np.isfinite(sc) else None, "reason": r["reason"],
+                    "interval": float(iv) if np.isfinite(iv) else None,
+                    "coverage": float(cv) if np.isfinite(cv) else None})
     return out
 
 
 #: the columns ``jturbo compare`` prints (the report has all of them)
 SHORT_RANKING = ("rank", "family", "status", "score", "in_map err", "in_map eff", "drop_lowest err",
-                 "drop_lowest eff", "loso err", "sanity")
+                 "drop_lowest eff", "loso err", "sanity", "interval", "coverage")
 
 
 def short_ranking(c: Comparison) -> pd.DataFrame:
