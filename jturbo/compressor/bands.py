@@ -21,7 +21,8 @@ efficiency as an absolute error (fraction, the lab's efficiency error / 100):
   the jackknife variance ``(n-1)/n sum_i (f_i - f_mean)²`` of the predictions of refits on resampled speed
   lines (leave one line out, :func:`leave_one_line_out`) when members are given, else 0 (then the
   discrepancy term, calibrated on the same held-out residuals, carries the model uncertainty).
-- ``s²_noise``: the fit's residual variance on its training points (the in-map scatter).
+- ``s²_noise``: the fit's residual variance on its training points (the in-map scatter); plus
+  :data:`SIGMA_FLOOR`² (1e-9: an exact model's band is not decided by rounding).
 - ``(c d(N))²``: the *model discrepancy*, zero on a measured line and growing with the distance
   ``d(N) = min_j |N - N_j| / N_top`` from the measured speed lines ``N_j`` (``N_top`` the top measured speed),
   so that bands widen outside the map instead of staying at the in-map noise. ``c >= 0`` is learnt from
@@ -63,6 +64,8 @@ RCOND = 1e-9
 POINT_STEP = 256
 #: measured line speeds are padded to a multiple of this (repeats of the first: the min is unchanged)
 LINE_STEP = 32
+#: sigma floor (relative Pi; efficiency fraction): an exact model's band is not decided by rounding
+SIGMA_FLOOR = 1e-9
 #: band evaluations are padded to a multiple of this many points
 EVAL_STEP = 1024
 
@@ -119,7 +122,7 @@ def band_core(family, params: dict, scales, state: dict, speed, mass_flow, outpu
     else:  # efficiency, delta method
         y, vp = _delta_var(_eff_of_eff(family, params, scales, speed, mass_flow), params["eff"], st["L"])
     c = jnp.where(speed < state["speed_min"], st["c"][0], jnp.where(speed > state["speed_ref"], st["c"][2], st["c"][1]))
-    var = vp + st["noise2"] + c**2 * distance2(state, speed)
+    var = vp + st["noise2"] + c**2 * distance2(state, speed) + SIGMA_FLOOR**2
     return y, jnp.sqrt(var)
 
 

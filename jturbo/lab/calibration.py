@@ -116,8 +116,10 @@ def band_rows(run, m: AbstractMap, plans: dict, level: float = LEVEL, row=None) 
             continue
         folds = run.folds.get(p, [])
         if not folds or not all(ff.ok for ff in folds):
+            bad = next((ff for ff in folds if not ff.ok), None)
+            why = f"{bad.split.label}: {bad.error}" if bad is not None else "no fit"
             for o in outs:
-                add(p, o, "failed", "a fit of this protocol failed (see its error rows)", n_fits=len(folds))
+                add(p, o, "failed", f"no band: the fit failed ({why})", n_fits=len(folds))
             continue
         acc = {"pressure_ratio": ([], [], [], []), "efficiency": ([], [], [], [])}
         try:

@@ -74,7 +74,7 @@ def rows(c, family, protocol=None, output=None):
 def test_every_family_protocol_and_output_has_a_row(comparison):
     mt = comparison.metrics
     assert list(mt.columns) == list(METRIC_COLUMNS)
-    assert len(mt) == 3 * len(POINT_PROTOCOLS) * len(judge.OUTPUTS)
+    assert len(mt[mt.output.isin(judge.OUTPUTS)]) == 3 * len(POINT_PROTOCOLS) * len(judge.OUTPUTS)
     assert set(mt.status) <= {"ok", "failed", "not_applicable"}
     assert set(comparison.sanity.family) == {"quadratic_test", "spy_test", "broken_test"}
     loso = rows(comparison, "quadratic_test", "loso", "pressure_ratio").iloc[0]
@@ -149,7 +149,9 @@ def test_batched_and_looped_fits_agree(synth, comparison):
         a, b = c.fit("quadratic_test", p, k).params, cb.fit("quadratic_test", p, k).params
         assert np.allclose(a["flow"]["a"], b["flow"]["a"], rtol=1e-7, atol=1e-10)
         assert np.allclose(a["eff"]["c"], b["eff"]["c"], rtol=1e-7, atol=1e-10)
-    assert c.metrics.rms_pct.to_numpy() == pytest.approx(cb.metrics.rms_pct.to_numpy(), rel=1e-6, abs=1e-9)
+    assert c.metrics.rms_pct.to_numpy() == pytest.approx(cb.metrics.rms_pct.to_numpy(), rel=1e-6, abs=1e-9,
+                                                         nan_ok=True)
+    assert c.metrics.value.to_numpy() == pytest.approx(cb.metrics.value.to_numpy(), rel=1e-6, abs=1e-9, nan_ok=True)
 
 
 def test_metric_arithmetic_against_hand_computed_values():
@@ -211,6 +213,7 @@ def test_nan_on_judged_points_is_a_failed_metric_not_a_crash(comparison_low):
     # judged above 55 krpm: finite predictions, never "failed"; the fit saw the NaN line (50 krpm), so its
     # Model I inverse is off by more than the measured flow on the top line: degenerate, not "ok"
     dh = rows(c, "broken_test", "drop_highest")
+    dh = dh[dh.output.isin(judge.OUTPUTS)]  # its band rows fail: the training points' residuals are NaN
     assert (dh.status != "failed").all() and dh[dh.output == "pressure_ratio"].status.iloc[0] == "ok"
     flow = dh[dh.output == "mass_flow"].iloc[0]
     assert flow.status == "ok" or (flow.status == "degenerate" and flow.rms_pct > 100.0)
@@ -248,6 +251,9 @@ def test_bad_arguments_raise_clear_errors(synth):
 def test_model_i_direction_and_families_without_it(synth):
     c = compare(synth, families=[Quadratic(), OnlyII()], protocols="in_map", direction="I", sanity=None)
     q = rows(c, "quadratic_test", "in_map")
+    bands = q[~q.output.isin(judge.OUTPUTS)]
+    assert (bands.status == "not_applicable").all() and bands.message.str.contains("Model II fits only").all()
+    q = q[q.output.isin(judge.OUTPUTS)]
     assert c.runs["quadratic_test"].direction == "I"
     assert (q.status == "ok").all() and q[q.output == "mass_flow"].max_pct.iloc[0] < 1e-8
     # Model I lines are sampled in pressure ratio; the flow is steep in Pi near zero flow: chord error

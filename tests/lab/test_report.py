@@ -39,7 +39,8 @@ def test_tables_round_trip(comparison, folder):
     assert list(mt.columns) == list(METRIC_COLUMNS)
     assert len(mt) == len(comparison.metrics)
     ok = comparison.metrics.status == "ok"
-    assert np.allclose(mt.rms_pct[ok], comparison.metrics.rms_pct[ok], rtol=1e-9, atol=1e-15)
+    assert np.allclose(mt.rms_pct[ok], comparison.metrics.rms_pct[ok], rtol=1e-9, atol=1e-15, equal_nan=True)
+    assert np.allclose(mt.value, comparison.metrics.value, rtol=1e-9, atol=1e-15, equal_nan=True)
     assert list(mt.status) == list(comparison.metrics.status)
     sn = pd.read_csv(folder / "sanity.csv")
     assert list(sn.columns) == list(SANITY_COLUMNS) and len(sn) == len(comparison.sanity)
