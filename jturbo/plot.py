@@ -437,6 +437,25 @@ def plot_speed_lines(ax: Axes, lines: Iterable[tuple[float, Sequence[float], Seq
     return out
 
 
+BAND_ALPHA = 0.18
+
+
+def shade_bands(ax: Axes, bands: Iterable[tuple[Sequence[float], Sequence[float], Sequence[float]]], *,
+                color: str = CURVE_STYLE["color"], alpha: float = BAND_ALPHA, label: str | None = None):
+    """Shade prediction bands ``(flow, lower, upper)`` (one per speed line, :mod:`jturbo.compressor.bands`)
+    between their edges; non-finite samples are left out. Returns a legend handle (a Patch) or None."""
+    from matplotlib.patches import Patch
+
+    drawn = False
+    for q, lo, hi in bands:
+        q, lo, hi = (np.asarray(a, dtype=float) for a in (q, lo, hi))
+        ok = np.isfinite(q) & np.isfinite(lo) & np.isfinite(hi)
+        if ok.sum() >= 2:
+            ax.fill_between(q[ok], lo[ok], hi[ok], color=color, alpha=alpha, linewidth=0, zorder=3)
+            drawn = True
+    return Patch(facecolor=color, alpha=alpha, label=label) if drawn and label else None
+
+
 def label_speed_lines(ax: Axes, lines: Sequence[tuple[float, Sequence[float], Sequence[float]]], *,
                       unit: str = "rpm", at: str = "end", fontsize: float = 7.5, color: str = "0.1",
                       labels: Sequence[str] | None = None, min_gap_pt: float | None = None) -> list:

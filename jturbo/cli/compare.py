@@ -1,4 +1,5 @@
-"""``jturbo compare [PATH] [--families all|a,b] [--protocols all|a,b] --out DIR [--force] [--json]``.
+"""``jturbo compare [PATH] [--families all|a,b] [--protocols all|a,b] --out DIR [--force] [--json]
+[--rank-by score|interval] [--physics-weight W] [--no-bands]``.
 
 Runs :func:`jturbo.lab.compare` on a map and writes :func:`jturbo.lab.report.write_report` into a NEW
 folder ``DIR``: ``metrics.csv``, ``sanity.csv``, ``residuals.csv``, ``comparison.json``, ``report.md``
@@ -13,7 +14,7 @@ remove the temporary folder and exit 130/143 (:mod:`jturbo.cli`). Progress goes 
 ``--json`` prints one JSON object on stdout::
 
     {"metrics": [{"family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n",
-                  "status", "message", "converged", "n_fits"}, ...],
+                  "status", "message", "converged", "n_fits", "value"}, ...],
      "sanity":  [{"family", "check", "value", "passed", "message"}, ...],
      "protocols": [...], "failures": [...], "map": {...}, "out": DIR}
 
@@ -76,6 +77,14 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the metrics and sanity tables as one JSON object")
     p.add_argument("--no-figures", action="store_true", help="write the tables and report without figures")
     p.add_argument("--no-batch", action="store_true", help="fit one split after the other (no vmapped batches)")
+    p.add_argument("--rank-by", choices=("score", "interval"), default="score",
+                   help="order the ranking by the mean RMS orthogonal distance (score) or by the mean interval "
+                        "score of the 90 %% prediction bands over the extrapolation protocols (interval)")
+    p.add_argument("--physics-weight", type=float, default=0.0, metavar="W",
+                   help="fit every family with the physics penalties of spec 02 §2.8 at weight W (default 0: "
+                        "the plain fits; recorded in the report)")
+    p.add_argument("--no-bands", action="store_true",
+                   help="do not judge the prediction bands (no coverage_90 / band_width / interval_score rows)")
     p.add_argument("--workers", type=int, default=1, metavar="N",
                    help="processes to compare families and draw figures in (default 1: this process; "
                         "pays off only with idle cores, see jturbo.lab.parallel)")
@@ -103,6 +112,10 @@ def run(args) -> int:
     from jturbo.lab.protocols import resolve_protocols
 
     resolve_protocols(args.protocols)  # a bad name fails before any work
+    from jturbo.family import PhysicsPenalty
+
+    PhysicsPenalty(args.physics_weight)  # a bad weight fails before any work
+    lab_options = dict(bands=not args.no_bands, rank_by=args.rank_by, physics_weight=args.physics_weight)
     with contextlib.ExitStack() as stack:
         # exits in reverse order: the helper processes are stopped before the temporary folder goes
         tmp = stack.enter_context(output_folder(out, force=args.force, inputs=[path], command=command_line()))
@@ -127,11 +140,11 @@ def run(args) -> int:
         if helper is not None:  # this process and the helper fit families side by side
             c = compare_shared(m, families=args.families, protocols=args.protocols, executor=helper,
                                progress=True, direction=args.direction, batch=not args.no_batch,
-                               figure_folder=None if args.no_figures else tmp)
+                               figure_folder=None if args.no_figures else tmp, **lab_options)
             drawn = set() if args.no_figures else {family_figure_name(f) for f in c.families}
         else:
             c = compare(m, families=args.families, protocols=args.protocols, direction=args.direction,
-                        batch=not args.no_batch, progress=True, executor=executor)
+                        batch=not args.no_batch, progress=True, executor=executor, **lab_options)
             drawn = set()
         from tqdm import tqdm
 
@@ -151,8 +164,11 @@ def run(args) -> int:
         from jturbo.lab.report import markdown_table
 
         print(f"ranking on {m.meta.name or path} ({m.n_lines} speed lines, {m.n_points} points; "
+              f"ranked by {args.rank_by}; "
               "score = mean RMS orthogonal distance [% of map extent] over the extrapolation protocols; "
-              "err = RMS pressure-ratio (or flow) error [%], eff = RMS efficiency error [points]):")
+              "err = RMS pressure-ratio (or flow) error [%], eff = RMS efficiency error [points]; "
+              "interval = mean interval score of the 90 % pressure-ratio bands [% of Pi], coverage = their "
+              "mean coverage (0.90 when calibrated)):")
         print(markdown_table(short_ranking(c), 2), end="")
         for line in ranking_notes(c):
             print(line)

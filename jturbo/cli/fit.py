@@ -1,4 +1,4 @@
-"""``jturbo fit [PATH] --family NAME [--direction I|II] [--json] [--out DIR] [--physics-weight W]``: fit one family to a map.
+"""``jturbo fit [PATH] --family NAME [--direction I|II] [--json] [--out DIR] [--physics-weight W] [--bands]``: fit one family to a map.
 
 Prints the parameters with their standard errors, the fit's notes and the in-map error metrics
 (:func:`jturbo.api.in_map_metrics`). ``--json`` prints exactly one JSON object (documented in the README
@@ -17,7 +17,10 @@ and prints ``eff.*  not fitted (the map has no efficiency)`` instead of unfitted
 scales and the map name), ``metrics.csv`` and ``fit.png`` (the map with the fitted and two extrapolated
 speed lines) into DIR through the shared result-folder writer (:mod:`jturbo.io.output_folder`: DIR is
 checked before the fit, must be new or empty, is written complete or not at all, and ``--force``
-replaces only a folder jturbo wrote). Exit code 0; 1 if the fit did not converge (results are still
+replaces only a folder jturbo wrote). ``--bands`` adds the 90 % prediction bands
+(:func:`jturbo.compressor.bands.prediction_bands`: one refit per speed line for the discrepancy): shaded
+along the fitted and extrapolated lines of ``fit.png``, and ``"bands"`` (:func:`bands_summary`) in the JSON
+object and ``params.json``. Exit code 0; 1 if the fit did not converge (results are still
 printed/written); 2 for bad input.
 """
 
@@ -61,6 +64,10 @@ def register(subparsers) -> None:
     p.add_argument("--physics-weight", type=float, default=0.0, metavar="W",
                    help="weight of the physics-informed extrapolation penalties (spec 02 §2.8) on virtual points "
                         "outside the map, compressor families only (default 0: the plain fit)")
+    p.add_argument("--bands", action="store_true",
+                   help="90 %% prediction bands (delta method / ensemble plus a discrepancy learnt from "
+                        "leave-one-line-out refits, one refit per speed line): shaded in fit.png, summarised in "
+                        "params.json and the report (compressor Model II fits)")
     p.set_defaults(handler=run)
 
 
@@ -199,10 +206,12 @@ def metrics_csv(metrics: list[dict]) -> str:
     return buf.getvalue()
 
 
-def fit_figure(result, m):
+def fit_figure(result, m, bands=None):
     """The map with the fitted lines: compressor — pressure ratio vs flow per speed line, plus two
     extrapolated lines below the lowest mapped speed (a Model-I-only family: its flow over each line's
-    measured pressure ratios, no extrapolated lines); turbine — flow vs expansion ratio per speed line."""
+    measured pressure ratios, no extrapolated lines); turbine — flow vs expansion ratio per speed line.
+    ``bands`` (:class:`jturbo.compressor.bands.Bands`): the prediction bands shaded along the fitted and
+    extrapolated lines."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -243,7 +252,17 @@ def fit_figure(result, m):
             ln = result.speed_line(f * low, n=80, flow_max=qmax)
             extra.append((f * low, ln["mass_flow"], ln["pressure_ratio"]))
         extra_lines = plot_speed_lines(ax, extra, unit=unit, extrapolated=True)
-        _one_entry_per_kind(ax, [_fit_handle(result)] + extra_lines)
+        band_handles = []
+        if bands is not None:
+            from jturbo.plot import shade_bands
+
+            shaded = []
+            for s, q, _ in fitted + extra:
+                lo, _, hi = bands.pressure_ratio(np.full_like(q, s), q)
+                shaded.append((q, lo, hi))
+            h = shade_bands(ax, shaded, label=f"{round(100 * bands.level)} % prediction band")
+            band_handles = [h] if h is not None else []
+        _one_entry_per_kind(ax, [_fit_handle(result)] + extra_lines + band_handles)
     ax.set_title(f"{ax.get_title()}\n{result.family.name} fit (Model {result.direction})", fontsize=9)
     return ax.figure
 
@@ -266,7 +285,19 @@ def _one_entry_per_kind(ax, extra: list) -> None:
     ax.legend(handles=handles + list(extra), loc="upper left", fontsize=6.5, framealpha=0.9)
 
 
-def write_out_folder(folder: Path, result, metrics: list[dict], m, obj: dict) -> Path:
+def bands_summary(bands) -> dict:
+    """Plain data of a :class:`jturbo.compressor.bands.Bands` (``params.json`` / ``--json`` ``"bands"``):
+    level, method per output, in-map noise sd and the discrepancy coefficients (below, between, above the
+    measured lines; relative pressure ratio / efficiency fraction per unit of speed distance / top speed)."""
+    out = {"level": bands.level, "method": dict(bands.method), "noise_sd": {}, "discrepancy": {}}
+    for o in bands.method:
+        st = bands.state[o]
+        out["noise_sd"][o] = float(np.sqrt(float(st["noise2"])))
+        out["discrepancy"][o] = dict(zip(("below", "between", "above"), (float(x) for x in np.asarray(st["c"]))))
+    return out
+
+
+def write_out_folder(folder: Path, result, metrics: list[dict], m, obj: dict, bands=None) -> Path:
     """Write params.json, metrics.csv and fit.png into ``folder`` (the temporary folder of
     :func:`jturbo.io.output_folder.output_folder`, which moves it into place)."""
     import matplotlib.pyplot as plt
@@ -275,7 +306,7 @@ def write_out_folder(folder: Path, result, metrics: list[dict], m, obj: dict) ->
     full = dict(obj, notes=list(result.notes), nominal_scales=list(result.nominal), map=result.map_name)
     (folder / "params.json").write_text(json.dumps(full, indent=2) + "\n")
     (folder / "metrics.csv").write_text(metrics_csv(metrics))
-    fig = fit_figure(result, m)
+    fig = fit_figure(result, m, bands)
     try:
         fig.savefig(folder / "fit.png", dpi=120)
     finally:
@@ -301,12 +332,27 @@ def run(args) -> int:
         result = fit(m, family=args.family, direction=args.direction, **options)
         metrics = in_map_metrics(result, m)
         obj = result_object(result, metrics)
+        bands = None
+        if args.bands:
+            from jturbo.compressor.bands import prediction_bands
+
+            if m.kind != "compressor" or result.direction != "II":
+                raise JturboError("fit --bands: prediction bands are stated on pressure ratio: they need a "
+                                  f"compressor map fitted in Model II (got a {m.kind} map, Model {result.direction})")
+            bands = prediction_bands(result, m, **options)
+            obj["bands"] = bands_summary(bands)
         if tmp is not None:
-            write_out_folder(tmp, result, metrics, m, obj)
+            write_out_folder(tmp, result, metrics, m, obj, bands)
     if args.json:
         print(json.dumps(obj))
     else:
         print(format_report(result, metrics, path))
+        if bands is not None:
+            b = obj["bands"]
+            print(f"prediction bands ({100 * b['level']:g} %): method {b['method']}; in-map noise sd "
+                  + ", ".join(f"{k} {v:.3g}" for k, v in b["noise_sd"].items()) + "; discrepancy "
+                  + "; ".join(f"{k} " + ", ".join(f"{w} {x:.3g}" for w, x in d.items())
+                              for k, d in b["discrepancy"].items()))
     if args.out is not None:
         print(f"wrote {args.out}", file=sys.stderr if args.json else sys.stdout)
     if not result.converged:

@@ -133,12 +133,37 @@ def compressor_curves(run, m) -> dict:
         n_cuts = len(out["cuts"])
         q, r = line(f_dh, top, "drop_highest prediction")
         out["drop_highest"] = (top, q, r, len(out["cuts"]) > n_cuts)
+    out["bands"] = band_curves(run, m, fit, out)
     if getattr(fit, "has_efficiency", False) and getattr(fit, "direction", "II") == "II":
         try:
             out["efficiency"] = efficiency_field(fit, top, flow_cap)
         except Exception:  # the islands are decoration: a model that cannot be evaluated still gets lines
             out["efficiency"] = None
     return out
+
+
+def band_curves(run, m, fit, out: dict) -> dict | None:
+    """``{"mapped": [(q, lower, upper)], "extrapolated": [(q, lower, upper)]}``: the 90 % pressure-ratio
+    bands of the in-map fit (:mod:`jturbo.compressor.bands`, discrepancy from the run's ``loso`` records,
+    :mod:`jturbo.lab.calibration`) along its drawn lines; None for a Model I fit or when the bands cannot
+    be computed (the figures then draw the lines without bands)."""
+    from jturbo.compressor import bands as bd
+    from jturbo.lab import calibration
+
+    if getattr(fit, "direction", "II") != "II" or "II" not in fit.family.directions:
+        return None
+    try:
+        records = calibration._records(run, m, calibration.LEVEL)
+        b = bd.base_bands(fit, m, discrepancy=bd.discrepancy_from(list(records.values())))
+
+        def edges(s, q):
+            lo, _, hi = b.pressure_ratio(np.full(q.shape, s), q)
+            return q, lo, hi
+
+        return {"mapped": [edges(s, q) for s, _, _, q, _ in out["mapped"] if q.size >= 2],
+                "extrapolated": [edges(s, q) for _, s, q, _ in out["extrapolated"] if q.size >= 2]}
+    except Exception:  # the bands are an addition to the figure: a model without them still gets lines
+        return None
 
 
 def _turbine(fit, what, speed, ratio, vane):

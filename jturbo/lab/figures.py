@@ -237,6 +237,12 @@ def draw_family_map(ax, c, family: str, *, compact: bool = False, contours: bool
             ax.plot(q, r, color=DROP_COLOR, linestyle=":", linewidth=2.4, zorder=7)
             handles.append(Line2D([], [], color=DROP_COLOR, linestyle=":", linewidth=2.4,
                                   label="lowest line predicted without it (drop_lowest)"))
+        if cv.get("bands"):
+            h = jplot.shade_bands(ax, cv["bands"]["mapped"], color=FIT_COLOR, label="90 % prediction band")
+            for band, col in zip(cv["bands"]["extrapolated"], EXTRAP_COLORS):
+                jplot.shade_bands(ax, [band], color=col)
+            if h is not None:
+                handles.append(h)
         handles += mark_degenerate_lines(ax, cv)
     else:
         ax.text(0.5, 0.5, "\n".join(jplot.textwrap.wrap(f"{family}: {_failure_text(c, family)}", 40)),

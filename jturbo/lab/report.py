@@ -246,6 +246,38 @@ def _family_section(c: Comparison, name: str, figures: dict[str, str]) -> str:
     return "\n".join(lines)
 
 
+def _bands_section(c: Comparison) -> str:
+    """The prediction-band calibration (:mod:`jturbo.lab.calibration`): what the numbers mean, one table."""
+    mt = c.metrics
+    rows = mt[mt.output.isin(["coverage_90", "band_width", "interval_score", "efficiency_coverage_90"])
+              & (mt.status == "ok")]
+    lines = ["## Prediction bands (calibration)", ""]
+    settings = c.settings
+    lines.append(f"- ranking ordered by: `{settings.get('rank_by', 'score')}`; physics weight of every fit: "
+                 f"{float(settings.get('physics_weight', 0.0)):g}"
+                 + (" (the plain fits)" if not settings.get("physics_weight") else " (penalties of spec 02 §2.8)"))
+    if not settings.get("bands", True):
+        return "\n".join(lines + ["- bands were not judged (`--no-bands`)", ""])
+    lines += [
+        "- Every fold fit's 90 % prediction band (`jturbo.compressor.bands`: the delta method through the fitted "
+        "parameters' covariance for grey boxes, the in-map noise, and a model-discrepancy term that grows with "
+        "the distance from the measured speed lines, learnt from the `loso` residuals of the lines that fold "
+        "did not hold out) is judged on the fold's held-out points.",
+        "- `coverage_90`: fraction of held-out points inside their band (0.90 when calibrated; lower: the band "
+        "is over-confident, higher: too wide). `band_width`: mean full width [% of the measured pressure "
+        "ratio] (sharpness). `interval_score`: mean interval score (Gneiting & Raftery 2007) = width + "
+        "(2/0.1) x the distance of each miss outside the band [% of Pi]: lowest for a band that is both "
+        "calibrated and sharp; `--rank-by interval` ranks by its mean over the extrapolation protocols. "
+        "`efficiency_*`: the same for efficiency [points].",
+        ""]
+    if not len(rows):
+        return "\n".join(lines + ["_(no band results)_", ""])
+    t = rows.pivot_table(index=["family", "protocol"], columns="output", values="value", aggfunc="first",
+                         sort=False).reset_index()
+    lines += [markdown_table(t, 3)]
+    return "\n".join(lines)
+
+
 def report_markdown(c: Comparison, *, figures: dict[str, str] | None = None, command: str | None = None,
                     path: str | None = None) -> str:
     """The Markdown report of a comparison (``figures``: family -> PNG file name, plus ``"_all"``,
@@ -278,6 +310,7 @@ def report_markdown(c: Comparison, *, figures: dict[str, str] | None = None, com
               f"ratio span {c.settings['normalisation']['ratio_span']:.4g}) [% of the map's extent]; + = line above the point.",
               "- `efficiency`: 100 (eta_pred - eta) at points with a measured efficiency > 0 [percentage points].",
               "- mean (signed), std (population), RMS, max |e|, n; `loso` pools every fold's left-out line.", ""]
+    lines.append(_bands_section(c))
     lines += ["## Per family", ""]
     for name in c.families:
         lines.append(_family_section(c, name, figures))
