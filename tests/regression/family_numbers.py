@@ -59,9 +59,11 @@ def compare_numbers() -> dict:
     """``jturbo.lab.compare`` on GT35V with :data:`COMPARE_FAMILIES`: metrics, sanity rows and ranking."""
     from jturbo.lab.compare import compare
 
-    c = compare(fit_cache.bundled_map("compressor"), families=list(COMPARE_FAMILIES), curves=False)
+    # bands=False: the recorded run predates the band rows (issue 24); the ranking keeps its recorded keys
+    c = compare(fit_cache.bundled_map("compressor"), families=list(COMPARE_FAMILIES), curves=False, bands=False)
     d = c.to_json_dict()
     keep = ("family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n", "status")
     return {"metrics": [{k: r[k] for k in keep} for r in d["metrics"]],
             "sanity": [{k: r[k] for k in ("family", "check", "value", "passed", "status")} for r in d["sanity"]],
-            "ranking": d["ranking"], "family_options": c.settings["family_options"]}
+            "ranking": [{k: r[k] for k in ("rank", "family", "status", "score", "reason")} for r in d["ranking"]],
+            "family_options": c.settings["family_options"]}
