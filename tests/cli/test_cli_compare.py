@@ -21,7 +21,7 @@ from jturbo.compressor import family_names
 from jturbo.lab.protocols import POINT_PROTOCOLS, PROTOCOLS
 
 METRIC_KEYS = ["family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n", "status",
-               "message", "converged", "n_fits"]
+               "message", "converged", "n_fits", "value"]
 SANITY_KEYS = ["family", "check", "value", "passed", "status", "message"]
 GT35V = CANONICAL / "gt35v_compressor.csv"
 CACHE = REPO / ".pytest_cache" / "jturbo-jax"
@@ -103,7 +103,7 @@ def test_json_keys_are_stable(full):
     assert list(d["metrics"][0]) == METRIC_KEYS
     assert list(d["sanity"][0]) == SANITY_KEYS
     assert {"metrics", "sanity", "protocols", "failures", "ranking", "map", "out"} == set(d)
-    assert list(d["ranking"][0]) == ["rank", "family", "status", "score", "reason"]
+    assert list(d["ranking"][0]) == ["rank", "family", "status", "score", "reason", "interval", "coverage"]
 
 
 def test_the_folder_has_tables_report_and_figures(full):
