@@ -196,8 +196,9 @@ def _n_params(tree) -> int:
 
 
 def uses_delta_method(fit: CompressorFit, output: str = "pressure_ratio") -> bool:
-    """Whether the band of this stage is the delta method (few parameters) or the ensemble spread."""
-    return _n_params(fit.params["flow" if output == "pressure_ratio" else "eff"]) <= MAX_DELTA_PARAMS
+    """Whether the band of this stage is the delta method (1 to :data:`MAX_DELTA_PARAMS` parameters) or the
+    ensemble spread (more; or none: a stage predicted by the other stage's parameters, e.g. one network)."""
+    return 0 < _n_params(fit.params["flow" if output == "pressure_ratio" else "eff"]) <= MAX_DELTA_PARAMS
 
 
 def noise_variance(fit: CompressorFit, m: CompressorMap, output: str) -> float:
