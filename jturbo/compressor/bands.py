@@ -234,6 +234,7 @@ class Bands:
     state: dict
     members: tuple = ()
     method: dict = field(default_factory=dict)
+    _device: tuple | None = field(default=None, repr=False, compare=False)
 
     def sigma(self, speed, mass_flow, output: str = "pressure_ratio"):
         """``(prediction, sigma)`` of (B.1) (sigma relative for pressure ratio, absolute for efficiency)."""
@@ -254,7 +255,9 @@ class Bands:
         size = -(-n // EVAL_STEP) * EVAL_STEP  # a few compiled shapes, not one per call
         sp, qp = (np.concatenate([a.ravel(), np.full(size - n, a.ravel()[0])]) for a in (s, q))
         fn = _vmapped_core(self.fit.family, output)
-        y, sig = fn(self.fit.params, self.fit.scales, self.state, jnp.asarray(sp), jnp.asarray(qp))
+        if self._device is None:  # parameters and state on the device once, not at every call
+            self._device = jax.device_put((self.fit.params, self.fit.scales, self.state))
+        y, sig = fn(*self._device, jnp.asarray(sp), jnp.asarray(qp))
         y, sig = np.asarray(y)[:n].reshape(s.shape), np.asarray(sig)[:n].reshape(s.shape)
         if self.members:
             sig = np.sqrt(sig**2 + self._ensemble_var(s, q, y, output))

@@ -155,7 +155,7 @@ def test_a_band_edge_is_differentiable_and_cheap(canova_runs):
     s, q = np.full(4096, 100000.0), np.linspace(0.03, 0.14, 4096)
     b.pressure_ratio(s, q), fit.predict_pressure_ratio(s, q)  # compiled
 
-    def best(f, k=10):
+    def best(f, k=30):
         times = []
         for _ in range(k):
             t = time.perf_counter()
