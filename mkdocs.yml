@@ -139,6 +139,7 @@ nav:
       - Calibration studies: notes/optimize_studies.md
       - Latency (2026-12-22): notes/2026-12-22-latency.md
       - Actuator on unknown plants (2026-12-22): notes/2026-12-22-actuator-flexible.md
+      - Prediction bands (2026-12-22): notes/2026-12-22-prediction-bands.md
       - Data copy: notes/data_copy.md
       - Wastegate Dahl refit: notes/wastegate_dahl_refit.md
       - Docs build time: notes/docs_build.md
