@@ -13,7 +13,8 @@ Energy and volume (open systems at common p):
     p V = R_u sum_i N_i T_i                            (2.2), differentiated:
     dp/dt (V - R_u sum_i N_i V_i / Cp_i) = R_u sum_i (dN_i/dt T_i + N_i (E_i - Q_i - sum_k h_k dn_ik/dt)/Cp_i) - p dV/dt
 Flows per parcel: injection (smooth ramp between start and end, (2.3)-(2.4)); entrainment of bulk gas from
-momentum conservation (2.5)-(2.8) with the Hiroyasu-Arai velocity; evaporation after break-up (2.9)-(2.10)
+momentum conservation (2.5)-(2.8) with the Hiroyasu-Arai velocity (the total softly capped at the bulk mass per
+1.5 deg, ``rate (1 + (a/b)^4)^(-1/4)``, so that the bulk zone decays but never empties); evaporation after break-up (2.9)-(2.10)
 (film temperature from the mean gas temperature), the vapour entering the unburned sub-zone with the liquid's enthalpy (h_vap(T_fuel) - h_fg); combustion after
 ignition ((2.15)-(2.16), integral per pulse on the bulk state) at the characteristic-time rate (2.17)-(2.22):
 fuel burns stoichiometrically with the unburned sub-zone's gas (C12H26 + 18.5 O2 -> 12 CO2 + 13 H2O, the
@@ -235,6 +236,15 @@ def _rhs(theta, s: _State, engine, calib, op, cfg, st: _Setup, T_guess):
     xb = m_bulk / m_tot
     bulk_limiter = jax.nn.sigmoid((xb - BULK_FLOOR) / (0.2 * BULK_FLOOR))
     dm_ent = jnp.maximum(dm_ent_dth, 0.0) / dt_dth * bulk_limiter  # kg/s
+    # the sigmoid alone does not vanish at m_b = 0 (sigmoid(-5) = 0.7 %): late in the expansion the sprays'
+    # demand drained the bulk through zero (measured: negative bulk mass from ~111 deg, its temperature
+    # jumping to 5600 K, a bump in T_EVO every 0.06 mg of injected volume, docs/notes/2026-12-22-cycle-integrator.md).
+    # Smooth cap of the total a at b = m_b / tau_min: every parcel scaled by (1 + (a/b)^4)^(-1/4), a soft min
+    # that is 1 - 1e-5 at a = b/20 (the cap leaves the spray phase alone) and -> b/a once the sprays ask for
+    # more than the bulk holds: the bulk then decays like exp(-dtheta / 1.5 deg) and stays positive.
+    tau_min = TAU_MIN_DEG * dt_dth
+    ratio = jnp.minimum(jnp.sum(dm_ent) / (m_bulk / tau_min), 1e50)
+    dm_ent = dm_ent / jnp.sqrt(jnp.sqrt(1.0 + ratio**4))
     M_bulk = m_bulk / N[0]
     dn_ent = (dm_ent / M_bulk)[:, None] * (s.n[0] / N[0])[None, :]  # (P, S) mol/s
     dn = dn.at[iu].add(dn_ent).at[0].add(-jnp.sum(dn_ent, axis=0))
@@ -263,7 +273,6 @@ def _rhs(theta, s: _State, engine, calib, op, cfg, st: _Setup, T_guess):
     # (2.10) ends like m_l^(1/3): stiff at m_l -> 0. Harmonic cap at m_l / tau_min (tau_min = 1.5 deg): a
     # parcel's liquid (and, below, its burnable fuel) cannot vanish faster than in ~1.5 deg, which keeps RK4
     # at steps <= 0.5 deg and its tangents stable (measured: docs/notes/engine_cycle.md).
-    tau_min = TAU_MIN_DEG * dt_dth
     dm_evap = _harmonic_min(dm_evap, ml / tau_min)
     dn = dn.at[iu, sp.I_FUEL].add(dm_evap / sp.MOLAR_MASS[sp.I_FUEL])
     E = E.at[iu].add(dm_evap * st.h_liquid)

@@ -1,5 +1,6 @@
 """Closed multi-zone diesel cycle (issue 20 acceptance 1, 2, 5 (sweeps), 7): one compiled cycle per configuration,
-shared by module fixtures; 1 pulse x 2 axial x 2 radial parcels, 0.5 deg RK4 steps."""
+shared by module fixtures; 1 pulse x 2 axial x 2 radial parcels, 0.5 deg RK4 steps. The finite differences of
+the gradient test call the jit-compiled cycle with Python floats, reusing the program of the fixed-input tests."""
 
 import jax
 import jax.numpy as jnp
@@ -107,6 +108,8 @@ def test_imep_rises_with_injected_volume():
 
 
 def _outputs(controls):
+    """(IMEP, NO, soot, T_EVO) of the reference case; plain Python floats into the jit-compiled cycle, so that
+    the finite differences below reuse the compiled program of the ``fired`` fixture."""
     soi, vol_mg, egr, p_ivc_bar = controls
     op = OP._replace(egr_rate=egr, p_ivc_Pa=p_ivc_bar * 1e5)
     r = simulate_cycle(ENGINE, CALIB, op, injection(soi, vol_mg * 1e-6 / RHO_F), CFG)
@@ -114,6 +117,9 @@ def _outputs(controls):
 
 
 X_REF = jnp.array([SOI_REF, 80.0, 0.1, 1.7])
+# central-difference steps (SOI deg, volume mg, EGR, p_IVC bar): inside the plateau of a step sweep (h/5...5h
+# agree to <= 6e-5 relative; docs/notes/2026-12-22-cycle-integrator.md)
+FD_STEPS = (0.002, 0.01, 3e-4, 1e-3)
 
 
 @pytest.fixture(scope="module")
@@ -122,19 +128,24 @@ def jacobian():
     return np.array(jax.jit(jax.jacfwd(_outputs))(X_REF))
 
 
-def test_gradients_match_central_differences(jacobian):
-    """Acceptance 4: d(IMEP, NO, soot, T_EVO)/d(SOI, volume, EGR, p_IVC) vs central differences."""
-    f = jax.jit(_outputs)
-    # FD steps: SOI needs <= 0.005 deg (the smooth injection/ignition edges are ~0.5 deg wide; 0.02 deg is
-    # already 1.5e-3 off), the others converge over a decade of steps.
-    for j, h in enumerate([0.005, 0.05, 1e-3, 2e-3]):
-        e = jnp.zeros(4).at[j].set(h)
-        fd = (np.array(f(X_REF + e)) - np.array(f(X_REF - e))) / (2 * h)
-        # T_EVO w.r.t. volume and p_IVC: the finite differences themselves scatter by ~1 % with the step (clipped
-        # liquid masses near 0 leave small kinks), so only 3 % is asserted there (docs/notes/engine_cycle.md)
-        rtol = np.array([1e-3, 1e-3, 1e-3, 3e-2 if j in (1, 3) else 1e-3])
+def _central(j, h):
+    x = [float(v) for v in X_REF]
+    up, down = list(x), list(x)
+    up[j] += h
+    down[j] -= h
+    return (np.array(_outputs(up)) - np.array(_outputs(down))) / (2 * h)
+
+
+def test_gradients_match_central_differences(fired, jacobian):
+    """Acceptance 4: d(IMEP, NO, soot, T_EVO)/d(SOI, volume, EGR, p_IVC) vs central differences, all 16 entries
+    to 1e-3 relative. The differences are first shown to be converged: at h and 2h they agree to 2e-4
+    (a kink or jump of the cycle in a control would break this plateau, as the bulk zone draining through
+    zero did before its cap; docs/notes/2026-12-22-cycle-integrator.md)."""
+    for j, h in enumerate(FD_STEPS):
+        fd, fd2 = _central(j, h), _central(j, 2 * h)
+        assert np.all(np.abs(fd - fd2) < 2e-4 * np.abs(fd)), (j, fd, fd2)
         rel = np.abs(jacobian[:, j] - fd) / np.abs(fd)
-        assert np.all(rel < rtol), (j, jacobian[:, j], fd, rel)
+        assert np.all(rel < 1e-3), (j, jacobian[:, j], fd, rel)
 
 
 def test_gradient_trend_signs(jacobian):
