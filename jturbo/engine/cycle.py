@@ -36,9 +36,15 @@ exchanges its content with the mass-weighted mean of all unburned sub-zones at t
 ``dn_i/dt = r_mix (w_i sum_j n_j - n_i)``, ``E_i = r_mix (w_i sum_j H_j - H_i)``, w_i = m_i / sum_j m_j
 (species, mass and enthalpy conserved; the zone masses unchanged).
 
-Integration: classical RK4 at a fixed crank-angle step (``CycleConfig.step_deg``; docs/notes/engine_cycle.md
-has the measurements), ``lax.scan``; every event (injection ramp, break-up, ignition) is a smooth function of
-the angle so gradients exist for every control.
+Integration: classical RK4 at a fixed crank-angle step (``CycleConfig.step_deg``, 0.5 deg), ``lax.scan``; every
+event (injection ramp, break-up, ignition) is a smooth function of the angle so gradients exist for every
+control. Chosen over diffrax after measuring both on the reference case (``benchmarks/cycle.py --integrators``,
+docs/notes/2026-12-22-cycle-integrator.md): against a 0.05 deg RK4 reference, 0.5 deg RK4 is within 2e-4 in
+IMEP, NO, soot, T_EVO and p_max, as accurate as diffrax Tsit5 (fixed 0.5 deg or PID-adaptive at rtol 1e-6); an
+adaptive solver's accept/reject decisions make the outputs only piecewise smooth in the controls (its
+finite differences do not settle on its jacfwd at the 1e-3 of acceptance 4 without a much tighter
+tolerance), the step count varies across a vmapped batch (every member pays for the slowest), and the fixed
+grid is what the CA10/50/90 crossings, the NO tracer update and the comparison with measured traces use.
 """
 
 from __future__ import annotations
