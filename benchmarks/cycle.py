@@ -1,6 +1,12 @@
 """Speed and accuracy of the multi-zone diesel cycle (issue 20, Performance) against a SciPy reference.
 
     python benchmarks/cycle.py [--batches 64 256] [--repeats 3] [--skip-reference] [--json]
+    python benchmarks/cycle.py --integrators [--only NAME...] [--grad-only NAME...] [--no-gradients] [--json]
+
+``--integrators``: the integrator study alone (:func:`compare_integrators`): the shipped fixed-step RK4 and
+diffrax Tsit5 (fixed step, PID-adaptive) on the same right-hand side, against RK4 at 0.05 deg: accuracy of
+IMEP, NO, soot, T_EVO and p_max, warm and compile time, and jacfwd against central differences (a table;
+numbers in docs/notes/2026-12-22-cycle-integrator.md).
 
 Reference case of ``tests/engine/test_cycle.py`` (hd_diesel geometry, 1500 rpm, p_IVC 1.7 bar, T_IVC 340 K,
 EGR 10 %, 80 mg at SOI -8 deg, 1 pulse x 2 x 2 parcels, RK4 at 0.5 deg). Reported:

@@ -41,9 +41,8 @@ event (injection ramp, break-up, ignition) is a smooth function of the angle so 
 control. Chosen over diffrax after measuring both on the reference case (``benchmarks/cycle.py --integrators``,
 docs/notes/2026-12-22-cycle-integrator.md): against a 0.05 deg RK4 reference, 0.5 deg RK4 is within 2e-4 in
 IMEP, NO, soot, T_EVO and p_max, as accurate as diffrax Tsit5 (fixed 0.5 deg or PID-adaptive at rtol 1e-6); an
-adaptive solver's accept/reject decisions make the outputs only piecewise smooth in the controls (its
-finite differences do not settle on its jacfwd at the 1e-3 of acceptance 4 without a much tighter
-tolerance), the step count varies across a vmapped batch (every member pays for the slowest), and the fixed
+adaptive solver's accept/reject decisions make the outputs only piecewise smooth in the controls (at rtol
+1e-6 its central differences differ from its jacfwd by up to 43 %, against acceptance 4's 1e-3), the step count varies across a vmapped batch (every member pays for the slowest), and the fixed
 grid is what the CA10/50/90 crossings, the NO tracer update and the comparison with measured traces use.
 """
 
