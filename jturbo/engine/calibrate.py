@@ -40,7 +40,8 @@ Levenberg-Marquardt (:func:`jturbo.fitting.levenberg_marquardt.lm_solve`, initia
 Nielsen's value: cautious first steps), Jacobian by forward mode
 through the whole jit-compiled cycle. Standard errors: Gauss-Newton covariance s^2 (J^T J)^-1
 (:func:`jturbo.fitting.covariance.covariance_from_jacobian`) of the physical parameters (the z-Jacobian's
-columns divided by d phys/d z).
+columns divided by d phys/d z); when that Jacobian is rank-deficient because a bounded constant sits on its
+bound, that constant gets no standard error and the others' are conditional on it.
 
 Acceptance metrics (:func:`trace_metrics`, numpy, evaluated identically on the measured and predicted
 traces): pressure RMSE, p_max, gross closed-cycle IMEP (the integral of p dV from IVC to EVO / V_d) and
@@ -264,8 +265,16 @@ def calibrate(engine: EngineSpec, calib: CalibrationConstants, op: OperatingPoin
     z = np.asarray(st.x)
     phys = np.asarray(to_physical(z))
     # Gauss-Newton covariance of the physical parameters: Jacobian columns divided by d phys / d z
-    cov = covariance_from_jacobian(J / physical_derivative(jnp.asarray(z))[None, :], st.cost, r.shape[0])
-    std = np.asarray(cov.std)
+    Jp = J / physical_derivative(jnp.asarray(z))[None, :]
+    std = np.asarray(covariance_from_jacobian(Jp, st.cost, r.shape[0]).std)
+    at_bound = _BOX & (np.abs(np.asarray(jax.nn.sigmoid(jnp.asarray(z))) - 0.5) > 0.5 - 1e-3)
+    if not np.all(np.isfinite(std)) and at_bound.any() and not at_bound.all():
+        # rank-deficient: a constant saturated on its bound (sigmoid(z) within 1e-3 of 0 or 1; e.g. C4 at 1e-3,
+        # where the turbulent time no longer matters) carries no information. Its standard error is None, the
+        # others' are conditional on it (Jacobian without its column).
+        keep = ~at_bound
+        std = np.full(len(PARAMETERS), np.nan)
+        std[keep] = np.asarray(covariance_from_jacobian(Jp[:, keep], st.cost, r.shape[0]).std)
     c, o, i = apply_parameters(jnp.asarray(z), calib, op, injection)
     res = simulate_cycle(engine, c, o, i, cfg)
     p_peg = p + z[I_PEG] * 1e5

@@ -3,28 +3,20 @@ prediction run with the output folder, the --json keys and the net IMEP of the i
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 
 import numpy as np
 import pytest
-from testpaths import ENGINE, REPO
+from cycle_fit import cli_calibration, run_cycle_cli
+from testpaths import ENGINE
 
-from jturbo.cli import main
 from jturbo.cli.cycle import JSON_KEYS
 
 HD = ENGINE / "hd_diesel_6cyl_1500rpm"
 ENGINE = HD / "engine.csv"
 
 
-def run_cli(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("JTURBO_JAX_CACHE", str(REPO / ".pytest_cache" / "jturbo-jax"))
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = main(["cycle", *[str(a) for a in argv]])
-    return code, out.getvalue(), err.getvalue()
+run_cli = run_cycle_cli
 
 
 def _engine_without(tmp_path, *names):
@@ -132,15 +124,13 @@ def test_existing_folder_is_not_overwritten(predicted, tmp_path):
 
 
 @pytest.mark.slow
-def test_calibrate_on_the_shared_trace(tmp_path):
+def test_calibrate_on_the_shared_trace():
     """``--calibrate``: the shared engine file (no SOI, no injector) is enough; the calibration object has its
     keys and meets acceptance 6; the CSV carries the pegged measured pressure; exit 0 iff converged.
-    (Shares the compiled fit with tests/engine/test_calibrate.py through the persistent cache.)"""
-    out = tmp_path / "cal"
-    code, stdout, err = run_cli([ENGINE, "--calibrate", HD / "pressure_trace.csv", "--max-steps", "20", "--out", out,
-                                 "--json"])
-    assert code in (0, 1), err
-    obj = json.loads(stdout)
+    (The run is shared with tests/engine/test_calibrate.py: tests/cycle_fit.py.)"""
+    run = cli_calibration()
+    code, obj, out = run.code, run.obj, run.out
+    assert code in (0, 1), run.stderr
     c = obj["calibration"]
     assert code == (0 if c["converged"] else 1)
     assert set(c) == {"converged", "termination", "params", "std", "pressure_rmse_kPa", "pressure_rmse_pct_pmax",

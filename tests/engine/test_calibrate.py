@@ -1,12 +1,16 @@
 """Calibration of the multi-zone cycle (issue 20, acceptance 6) on the real hd_diesel trace, and parameter
 recovery from a synthetic trace of the model itself (known truth). Both fits share one compiled program
-(same configuration and trace grid); the real-trace fit is the expensive part of this module."""
+(same configuration and trace grid); the real-trace fit is the expensive part of this module and is made once
+per test process for this module and tests/cli/test_cli_cycle.py (tests/cycle_fit.py, through the CLI)."""
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cycle_fit import MAX_STEPS, cli_calibration
 from testpaths import ENGINE
 
 from jturbo.combustion import geometry as geo
@@ -17,8 +21,7 @@ from jturbo.engine.io import read_case
 from jturbo.io.traces import read_trace
 
 HD = ENGINE / "hd_diesel_6cyl_1500rpm"
-CFG = CycleConfig(n_pulses=1, n_axial=2, n_radial=2, step_deg=0.5)
-MAX_STEPS = 20
+CFG = CycleConfig(n_pulses=1, n_axial=2, n_radial=2, step_deg=0.5)  # = the CLI's CycleConfig(n_pulses=1)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -44,10 +47,14 @@ def trace():
 
 
 @pytest.fixture(scope="module")
-def real_fit(case, trace):
-    th, p = trace
-    return cal.calibrate(case.engine, CalibrationConstants(), case.op, case.injection, th, p, CFG,
-                         max_steps=MAX_STEPS)
+def real_fit():
+    """The calibration to the real trace (``calibrate`` with MAX_STEPS steps, tests/cycle_fit.py): metrics,
+    parameters and standard errors as the CLI reports them, the fitted z vector from the parameters."""
+    run = cli_calibration()
+    c = run.obj["calibration"]
+    z = np.asarray(cal.to_z(np.array([c["params"][k] for k in cal.PARAMETERS], float)))
+    return SimpleNamespace(metrics=c, params=c["params"], std=c["std"], termination=c["termination"],
+                           n_steps=run.summary["calibration_detail"]["n_steps"], z=z, max_steps=MAX_STEPS)
 
 
 def test_shared_file_is_enough_and_defaults_are_named(case):
