@@ -129,6 +129,7 @@ nav:
       - Lab degenerate statuses: notes/lab_degenerate_statuses.md
       - Fit memory: notes/fit_memory.md
       - Engine cycle: notes/engine_cycle.md
+      - Engine cycle gradients, integrator (2026-12-22): notes/2026-12-22-cycle-integrator.md
       - Engine operating point: notes/engine_point.md
       - MVEM / VEP4: notes/mvem_vep4.md
       - MVEM transients, loop, benchmark: notes/mvem.md
