@@ -50,7 +50,7 @@ import optimistix as optx
 from scipy.optimize import least_squares as scipy_least_squares
 
 from jturbo.data import sample_path
-from jturbo.fitting import fit_batch, least_squares
+from jturbo.fitting import SolverOptions, fit_batch, least_squares
 
 HERE = Path(__file__).resolve().parent
 DATA_MAP = HERE.parent / "data" / "maps" / "canonical" / "gt35v_compressor.csv"
@@ -137,7 +137,7 @@ def initial_guesses(ref, n_problems, seed=1):
     ma0, phi0, psi0 = ref
     generic = np.array([0.2, 0.0, 0.0, -1.0, 0.0, 0.0, 0.2, 0.0, 0.0])
     t0 = time.perf_counter()
-    fit = least_squares(residual, generic, (ma0, phi0, psi0), throw=True)
+    fit = least_squares(residual, generic, (ma0, phi0, psi0), options=SolverOptions(throw=True))
     first_call = (time.perf_counter() - t0, fit.timings["compile_s"])
     k_ref = np.asarray(fit.params)
     rng = np.random.default_rng(seed)
@@ -200,7 +200,7 @@ def run(n_problems: int, repeats: int, quiet: bool):
     one = (MA[0], PHI[0], PSI[0])
 
     # --- compile everything first (compile times reported separately)
-    first = fit_batch(residual, K0, data, covariance=False)
+    first = fit_batch(residual, K0, data, options=SolverOptions(covariance=False))
     compile_s = first.timings["compile_s"]
     compile_cov_s = fit_batch(residual, K0, data).timings["compile_s"]
     budget = int(np.max(first.n_steps))
@@ -210,7 +210,7 @@ def run(n_problems: int, repeats: int, quiet: bool):
         f"fixed_budget_{budget}": {"loop": "fixed", "budget": budget},
         f"fixed_budget_{budget // 2}": {"loop": "fixed", "budget": budget // 2},
     }
-    variant_compile = {k: fit_batch(residual, K0, data, covariance=False, solver_options=o).timings["compile_s"]
+    variant_compile = {k: fit_batch(residual, K0, data, options=SolverOptions(covariance=False, method_options=o)).timings["compile_s"]
                        for k, o in variant_opts.items()}
     ox_batch, ox_one = optimistix_solver()
     args = (jnp.asarray(K0), jnp.asarray(MA), jnp.asarray(PHI), jnp.asarray(PSI))
@@ -223,12 +223,12 @@ def run(n_problems: int, repeats: int, quiet: bool):
 
     # --- timings, round-robin so that every solver sees the same machine load
     runners = {
-        "jturbo": lambda: fit_batch(residual, K0, data, covariance=False),
+        "jturbo": lambda: fit_batch(residual, K0, data, options=SolverOptions(covariance=False)),
         "jturbo_with_covariance": lambda: fit_batch(residual, K0, data),
         "scipy_lm_analytic": lambda: scipy_loop(K0, MA, PHI, PSI, True),
         "scipy_lm_fd": lambda: scipy_loop(K0, MA, PHI, PSI, False),
         "optimistix": lambda: jax.block_until_ready(ox_exe(*args)),
-        **{k: (lambda o=o: fit_batch(residual, K0, data, covariance=False, solver_options=o)) for k, o in variant_opts.items()},
+        **{k: (lambda o=o: fit_batch(residual, K0, data, options=SolverOptions(covariance=False, method_options=o))) for k, o in variant_opts.items()},
     }
     # fast solvers repeat their batch inside one timed window of >= WINDOW_S, so that every solver's
     # time averages the machine load over a similar interval (a 20 ms batch alone is a lottery on a

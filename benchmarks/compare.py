@@ -1,6 +1,6 @@
 """Whole-command wall time of ``jturbo compare`` (all registered families x all protocols, GT35V map).
 
-    python benchmarks/compare.py [--map PATH] [--repeats N] [--keep-cache DIR]
+    python benchmarks/compare.py [--map PATH] [--repeats N] [--keep-cache DIR] [--old REV]
 
 - cold: a fresh process with an EMPTY persistent compilation cache (``JTURBO_JAX_CACHE`` pointed at a new
   folder): every solver is traced and compiled;
@@ -13,6 +13,12 @@ helper process (user + system; on a shared machine the CPU time is the steadier 
 table measures the batched ``loso`` refits of :mod:`jturbo.lab.batched` against one-by-one fits, for a family that keeps the base
 contract's joint fit (a small analytic Model II family defined here), in one process: first call
 (compile + run) and repeated calls (run only).
+
+Old vs new (issue 28: a refactor must not make ``jturbo compare`` slower): ``--old REV`` also measures the
+code of git revision REV (exported with ``git archive`` into a temporary folder, nothing in the repository
+changes), side by side in the same run: each tree gets its own cold run and cache, then the warm runs
+alternate old, new, old, new ..., so that a change of the machine's load hits both alike. The table then has
+one row per tree and run, and a last line with the ratio of the median warm times (new / old).
 
 Targets (issue 7, 2-core CPU): warm <= 15 s, cold <= 60 s.
 """
@@ -34,12 +40,14 @@ DEFAULT_MAP = REPO / "data" / "maps" / "canonical" / "gt35v_compressor.csv"
 TARGETS = {"cold": 60.0, "warm": 15.0}
 
 
-def run_command(map_path: Path, cache: Path, out: Path) -> dict:
-    env = dict(os.environ, JTURBO_JAX_CACHE=str(cache))
+def run_command(map_path: Path, cache: Path, out: Path, tree: Path = REPO) -> dict:
+    """One ``jturbo compare`` of the code in ``tree`` (its folder first on PYTHONPATH) with cache ``cache``."""
+    env = dict(os.environ, JTURBO_JAX_CACHE=str(cache), JTURBO_CACHE_DIR=str(cache), PYTHONPATH=str(tree))
+    env.pop("JTURBO_NO_CACHE", None)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     cmd = [sys.executable, "-m", "jturbo", "compare", str(map_path), "--out", str(out), "--json"]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=REPO)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tree)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
@@ -110,13 +118,62 @@ def batch_table(map_path: Path) -> list[dict]:
     return rows
 
 
+def export_revision(rev: str, dest: Path) -> Path:
+    """The files of git revision ``rev`` of this repository in ``dest`` (``git archive``; read-only on the repo)."""
+    dest.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", "--format=tar", rev], cwd=REPO, capture_output=True)
+    if archive.returncode != 0:
+        raise SystemExit(f"git archive {rev} failed: {archive.stderr.decode(errors='replace')[-500:]}")
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    return dest
+
+
+def _median(xs):
+    xs = sorted(xs)
+    n = len(xs)
+    return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+
+
+def old_vs_new(map_path: Path, rev: str, repeats: int) -> list[tuple[str, str, dict]]:
+    """Cold run of each tree, then ``repeats`` warm runs alternating old and new: (tree, run, result) rows."""
+    with tempfile.TemporaryDirectory(prefix="jturbo-bench-") as tmp:
+        tmp = Path(tmp)
+        trees = {"old": export_revision(rev, tmp / "old"), "new": REPO}
+        rows = [(name, "cold", run_command(map_path, tmp / f"cache-{name}", tmp / f"{name}-cold", tree))
+                for name, tree in trees.items()]
+        for k in range(repeats):
+            for name, tree in trees.items():
+                rows.append((name, f"warm {k + 1}",
+                             run_command(map_path, tmp / f"cache-{name}", tmp / f"{name}-warm{k}", tree)))
+    return rows
+
+
+def print_old_vs_new(map_path: Path, rev: str, rows) -> None:
+    print(f"jturbo compare {map_path.name}: old = {rev}, new = working tree; {os.cpu_count()} CPU(s), "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'tree':<5} {'run':<8} {'wall [s]':>9} {'cpu [s]':>8} {'rows':>5} {'failures':>8}")
+    for tree, name, r in rows:
+        print(f"{tree:<5} {name:<8} {r['wall_s']:>9.1f} {r['cpu_s']:>8.1f} {r['n_rows']:>5d} {r['failures']:>8d}")
+    warm = {t: [r for tt, n, r in rows if tt == t and n != "cold"] for t in ("old", "new")}
+    if warm["old"] and warm["new"]:
+        w = {t: _median([r["wall_s"] for r in warm[t]]) for t in warm}
+        c = {t: _median([r["cpu_s"] for r in warm[t]]) for t in warm}
+        print(f"median warm: old {w['old']:.1f} s wall / {c['old']:.1f} s cpu, new {w['new']:.1f} s wall / "
+              f"{c['new']:.1f} s cpu; new/old = {w['new'] / w['old']:.2f} (wall), {c['new'] / c['old']:.2f} (cpu)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--map", type=Path, default=DEFAULT_MAP)
     ap.add_argument("--repeats", type=int, default=2, help="warm runs (default 2)")
     ap.add_argument("--keep-cache", type=Path, default=None, help="use (and keep) this cache folder")
     ap.add_argument("--no-batch-table", action="store_true")
+    ap.add_argument("--old", metavar="REV", default=None,
+                    help="also measure git revision REV, side by side (old vs new warm time)")
     args = ap.parse_args(argv)
+    if args.old:
+        print_old_vs_new(args.map, args.old, old_vs_new(args.map, args.old, args.repeats))
+        return 0
     with tempfile.TemporaryDirectory(prefix="jturbo-bench-") as tmp:
         tmp = Path(tmp)
         cache = args.keep_cache or tmp / "cache"

@@ -83,7 +83,7 @@ def fit_option_names(fam, kind: str) -> tuple[list[str], list[str]]:
     compressor families and, where ``fit`` takes ``**options``, the solver's :data:`SOLVER_OPTIONS`)."""
     fields = [f.name for f in dataclasses.fields(fam)] if dataclasses.is_dataclass(fam) else []
     named, var_kw = fam.fit_options()  # the contract's (jturbo.family.AbstractFamily.fit_options)
-    extra = (["physics_weight", "penalty"] if kind == "compressor" else []) + (list(SOLVER_OPTIONS) if var_kw else [])
+    extra = (["physics_weight", "penalty"] if kind == "compressor" else []) + (list(SOLVER_OPTIONS) + ["solver"] if var_kw else [])
     fit_opts = list(dict.fromkeys(named + extra))
     return fields, [k for k in fit_opts if k not in fields]
 

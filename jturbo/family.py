@@ -53,7 +53,7 @@ from __future__ import annotations
 import abc
 import importlib
 import inspect
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, ClassVar, Mapping
 
@@ -136,13 +136,37 @@ class AbstractFamily(abc.ABC):
 
     # ---- fitting --------------------------------------------------------------------------------------
     def fit(self, m, direction: str | None = None, *, penalty: PhysicsPenalty | float | None = None,
-            physics_weight: float | None = None, **options):
+            physics_weight: float | None = None, solver=None, **options):
         """Fit the family to map ``m`` in ``direction`` (default :attr:`default_direction`) with the physics
         ``penalty`` (default :meth:`default_penalty`; ``physics_weight=w`` is the same as
-        ``penalty=PhysicsPenalty(weight=w)``); ``options`` go to the family's fit (e.g. ``max_steps``)."""
+        ``penalty=PhysicsPenalty(weight=w)``); ``options`` go to the family's fit (e.g. ``max_steps``).
+
+        ``solver``: a :class:`jturbo.fitting.SolverOptions` for every least-squares stage of the fit; its
+        fields that are set (:meth:`~jturbo.fitting.SolverOptions.keywords`) reach the stages as the
+        keyword options of the same names, and fields left ``None`` keep each stage's own tuned value (e.g.
+        ``SolverOptions(rtol=1e-12)`` tightens every stage and keeps their step limits)."""
         penalty = self.resolve_penalty(penalty, physics_weight)
         direction = self.check_direction(self.default_direction if direction is None else direction)
+        if solver is not None:
+            options = self.merge_solver_options(solver, options)
         return self.fit_map(m, direction, penalty, **options)
+
+    def merge_solver_options(self, solver, options: dict) -> dict:
+        """``options`` with the set fields of ``solver`` (a :class:`jturbo.fitting.SolverOptions`) added
+        as keyword options; a setting given both ways, or a solver setting this family's fit does not
+        forward to its solver, raises :class:`FamilyError`."""
+        if not callable(getattr(type(solver), "keywords", None)) or not hasattr(type(solver), "with_defaults"):
+            raise FamilyError(f"{self.name}: solver must be a jturbo.fitting.SolverOptions, got {type(solver).__name__}")
+        extra = solver.keywords()
+        both = sorted(set(extra) & set(options))
+        if both:
+            raise FamilyError(f"{self.name}: {', '.join(both)} given both in solver= and as keyword options")
+        named, var_kw = self.fit_options()
+        refused = [k for k in extra if k not in named and not var_kw]
+        if refused:
+            raise FamilyError(f"{self.name}: its fit takes no solver options {refused} (its fit options: "
+                              f"{', '.join(named) or 'none'})")
+        return {**options, **extra}
 
     def fit_map(self, m, direction: str, penalty: PhysicsPenalty, **options):
         """The fit for a checked direction and a resolved penalty: :meth:`fit_procedure`, then
@@ -270,17 +294,26 @@ def _tolist(tree):
     return jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), tree)
 
 
+@dataclass
 class FamilyFit:
-    """What a compressor and a turbine fit share (each is a dataclass with these attributes): ``family``,
-    ``params`` (``{"flow": ..., "eff": ...}``), ``scales``, ``direction``, ``results`` (the
-    :class:`jturbo.fitting.FitResult` of each stage), ``nominal``, ``notes``, ``map_name``, ``param_std``
-    (None: those of ``results``) and ``efficiency_fitted`` (None: the family's ``predicts_efficiency``)."""
+    """What a compressor and a turbine fit share: the leading fields ``family``, ``params``
+    (``{"flow": ..., "eff": ...}``) and ``scales``, the record fields of :class:`FitRecord` (``results``:
+    the :class:`jturbo.fitting.FitResult` of each stage, ``nominal``, ``notes``, ``map_name``,
+    ``param_std``: None = those of ``results``, ``efficiency_fitted``: None = the family's
+    ``predicts_efficiency``), a ``direction``, and the methods below.
+
+    The field order of a kind's fit is its constructor's positional order, so it is assembled from these
+    pieces by the bases' order (a dataclass collects the fields of its bases last-base-first):
+    ``CompressorFit(FitRecord, DirectedFit)`` is (family, params, scales, direction, results, nominal,
+    notes, map_name, param_std, efficiency_fitted); ``TurbineFit(FitRecord, FamilyFit)`` is (family,
+    params, scales, results, ..., efficiency_fitted) followed by its own fields (``extra``,
+    ``direction="I"``)."""
 
     family: AbstractFamily
     params: dict
-    results: dict
-    efficiency_fitted: bool | None
-    param_std: dict | None
+    scales: Any
+
+    # results, efficiency_fitted, param_std, notes, nominal: FitRecord's; direction: the kind's
 
     @property
     def has_efficiency(self) -> bool:
@@ -314,6 +347,25 @@ class FamilyFit:
             "nominal_scales": list(self.nominal),
             "notes": list(self.notes),
         }
+
+
+@dataclass
+class DirectedFit(FamilyFit):
+    """A fit whose direction is its fourth positional field (the compressor fits)."""
+
+    direction: str
+
+
+@dataclass
+class FitRecord:
+    """The record fields every fit result carries after its leading ones (see :class:`FamilyFit`)."""
+
+    results: dict = field(default_factory=dict)
+    nominal: tuple[str, ...] = ()
+    notes: list[str] = field(default_factory=list)
+    map_name: str | None = None
+    param_std: dict | None = None
+    efficiency_fitted: bool | None = None
 
 
 # ---- traced predictions -------------------------------------------------------------------------------------

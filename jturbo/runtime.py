@@ -21,23 +21,36 @@ nothing and changes no JAX setting but float64 (:mod:`jturbo._config`). A script
 for its own ``jax.jit`` code calls :func:`enable_cache` before its first compilation.
 
 The cache folder is trusted code (JAX's warning: whoever can write to it can make your process run
-what they put there); do not point it at a folder others can write to. It grows without bound
-(every compilation is stored, however quick); ``jturbo cache info`` shows its size, ``jturbo cache
-clear`` deletes the cache entries (:func:`clear_cache`).
+what they put there); do not point it at a folder others can write to. Every compilation is stored,
+however quick; ``jturbo cache info`` shows its size, ``jturbo cache clear`` deletes the cache entries
+(:func:`clear_cache`).
+
+Size bound. In a folder jturbo configures, the cache holds at most :data:`DEFAULT_MAX_BYTES` (2 GiB) of
+compiled programs; ``$JTURBO_CACHE_MAX_BYTES`` changes the bound (bytes, or with a ``K``/``M``/``G``
+suffix, powers of 1024; ``-1`` or ``unlimited``: no bound). Beyond it JAX deletes the least recently
+used entries (``jax_compilation_cache_max_size``). JAX needs the ``filelock`` package for that (a jturbo
+dependency): it then serialises the reads and writes of the cache with a lock file in the folder
+(``.lockfile``, which ``jturbo cache info`` shows as the lock and never counts as an entry), which also
+makes concurrent writers from several processes (the lab's and the fitting's worker pools) safe.
+Without ``filelock`` installed the cache stays unbounded, as before, and :func:`cache_bound` says why.
 
 Public JAX API only: ``jax.config`` options (``jax_compilation_cache_dir``,
-``jax_persistent_cache_min_compile_time_secs = 0``, ``jax_persistent_cache_min_entry_size_bytes = -1``)
-and ``jax.experimental.compilation_cache.compilation_cache.reset_cache`` (JAX decides once per process,
-at its first compilation, whether the cache is used; the reset makes it decide again).
+``jax_persistent_cache_min_compile_time_secs = 0``, ``jax_persistent_cache_min_entry_size_bytes = -1``,
+``jax_compilation_cache_max_size``) and ``jax.experimental.compilation_cache.compilation_cache.reset_cache``
+(JAX decides once per process, at its first compilation, whether the cache is used; the reset makes it
+decide again).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import sys
 import tempfile
 from pathlib import Path
+
+from jturbo.errors import JturboError
 
 #: the folder of the cache (see the module docstring for the order of precedence)
 CACHE_ENV = "JTURBO_CACHE_DIR"
@@ -45,6 +58,19 @@ CACHE_ENV = "JTURBO_CACHE_DIR"
 LEGACY_CACHE_ENVS = ("JTURBO_JAX_CACHE", "JTURBO_JAX_CACHE_DIR")
 #: set to 1/yes/true/on: no persistent cache
 NO_CACHE_ENV = "JTURBO_NO_CACHE"
+#: the size bound of the cache [bytes] (module docstring)
+MAX_BYTES_ENV = "JTURBO_CACHE_MAX_BYTES"
+#: the bound without ``$JTURBO_CACHE_MAX_BYTES``: 2 GiB (a jturbo compare of every family on one map writes
+#: about 60 MB; the bound keeps years of different maps and versions from filling a disk)
+DEFAULT_MAX_BYTES = 2 * 1024**3
+#: the lock file JAX's size-bounded cache keeps in the folder (jax/_src/lru_cache.py)
+LOCK_FILE = ".lockfile"
+_SUFFIX = {"": 1, "B": 1, "K": 1024, "KB": 1024, "KIB": 1024, "M": 1024**2, "MB": 1024**2, "MIB": 1024**2,
+           "G": 1024**3, "GB": 1024**3, "GIB": 1024**3}
+
+
+class CacheSettingError(JturboError, ValueError):
+    """A cache setting (environment variable) has a value jturbo cannot use."""
 
 _OFF = ("off", "0", "no", "none", "false", "")
 _ON = ("1", "yes", "true", "on")
@@ -93,6 +119,43 @@ def cache_location() -> tuple[Path | None, str]:
     return default_cache_dir(), "default"
 
 
+def max_cache_bytes() -> int:
+    """The size bound of the cache [bytes] from ``$JTURBO_CACHE_MAX_BYTES`` (default :data:`DEFAULT_MAX_BYTES`;
+    -1: no bound). A value that is not a whole number >= 1 (with an optional K/M/G suffix), -1 or
+    ``unlimited`` raises :class:`CacheSettingError`."""
+    raw = os.environ.get(MAX_BYTES_ENV)
+    if raw is None or not raw.strip():
+        return DEFAULT_MAX_BYTES
+    text = raw.strip().upper()
+    if text in ("-1", "UNLIMITED", "NONE", "OFF"):
+        return -1
+    m = re.fullmatch(r"(\d+(?:\.\d+)?)\s*([KMG]?I?B?)", text)
+    if m is None or m.group(2) not in _SUFFIX:
+        raise CacheSettingError(f"${MAX_BYTES_ENV}={raw!r}: expected a size in bytes (e.g. 2147483648, 512M, 2G), "
+                                "-1 or 'unlimited'")
+    n = int(float(m.group(1)) * _SUFFIX[m.group(2)])
+    if n < 1:
+        raise CacheSettingError(f"${MAX_BYTES_ENV}={raw!r}: the size must be at least 1 byte (-1: no bound)")
+    return n
+
+
+def filelock_available() -> bool:
+    """Whether the ``filelock`` package, which JAX needs for a size-bounded cache, is installed."""
+    return importlib.util.find_spec("filelock") is not None
+
+
+def cache_bound() -> tuple[int, str]:
+    """``(bytes, why)``: the bound :func:`enable_cache` sets (-1: none) and where it comes from
+    (``"default"``, ``"$JTURBO_CACHE_MAX_BYTES"``, or why there is none)."""
+    n = max_cache_bytes()
+    source = f"${MAX_BYTES_ENV}" if os.environ.get(MAX_BYTES_ENV, "").strip() else "default"
+    if n == -1:
+        return -1, f"no bound ({source})"
+    if not filelock_available():
+        return -1, "no bound: the filelock package is not installed (pip install filelock)"
+    return n, source
+
+
 def _warn(message: str) -> None:
     print(f"jturbo: warning: {message}", file=sys.stderr)
 
@@ -104,7 +167,8 @@ def enable_cache(path: str | os.PathLike | None = None) -> Path | None:
     says (env variables, a folder already given to JAX, ``~/.cache/jturbo/jax``). In a folder jturbo
     chose, every compiled program is stored, however quick its compilation
     (``jax_persistent_cache_min_compile_time_secs = 0``, ``jax_persistent_cache_min_entry_size_bytes =
-    -1``). Returns None when the cache is disabled (``$JTURBO_NO_CACHE=1``, ``$JTURBO_CACHE_DIR=off``)
+    -1``), and the folder holds at most :func:`cache_bound` bytes (``jax_compilation_cache_max_size``;
+    a bad ``$JTURBO_CACHE_MAX_BYTES`` raises :class:`CacheSettingError` before anything changes). Returns None when the cache is disabled (``$JTURBO_NO_CACHE=1``, ``$JTURBO_CACHE_DIR=off``)
     or the folder cannot be created or written: then one warning line on stderr (only in the second
     case) and JAX's configuration is left as it was. Idempotent and cheap after the first call.
     Call it before the first compilation of a process; a later call also works (the cache applies to
@@ -120,7 +184,9 @@ def enable_cache(path: str | os.PathLike | None = None) -> Path | None:
             return None
         if source == "jax_compilation_cache_dir":  # the user's own JAX set-up: leave it as it is
             return folder
-    if _configured["folder"] == folder and jax.config.jax_compilation_cache_dir == str(folder):
+    bound, _ = cache_bound()
+    if (_configured["folder"] == folder and jax.config.jax_compilation_cache_dir == str(folder)
+            and jax.config.jax_compilation_cache_max_size == bound):
         return folder
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -133,6 +199,7 @@ def enable_cache(path: str | os.PathLike | None = None) -> Path | None:
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    jax.config.update("jax_compilation_cache_max_size", bound)
     from jax.experimental.compilation_cache import compilation_cache
 
     compilation_cache.reset_cache()  # JAX may have decided already (an earlier compilation): decide again
@@ -151,13 +218,17 @@ def cache_files(folder: str | os.PathLike) -> list[Path]:
 
 
 def cache_summary(folder: str | os.PathLike) -> dict:
-    """``{"path", "exists", "entries", "files", "bytes", "other_files"}`` of a cache folder: entries =
-    compiled programs (``*-cache`` files), files/bytes = every cache file (executables and their
-    access-time files), other_files = what else the folder holds (never touched by :func:`clear_cache`)."""
+    """``{"path", "exists", "entries", "files", "bytes", "other_files", "lock_file"}`` of a cache folder:
+    entries = compiled programs (``*-cache`` files), files/bytes = every cache file (executables and their
+    access-time files), lock_file = whether JAX's lock file (:data:`LOCK_FILE`) is there (never an entry
+    nor an other file), other_files = what else the folder holds (never touched by :func:`clear_cache`)."""
     folder = Path(folder)
     files = cache_files(folder)
     mine = set(files)
-    others = [p for p in folder.iterdir() if p not in mine] if folder.is_dir() else []
+    lock = folder / LOCK_FILE
+    has_lock = lock.is_file() and not lock.is_symlink()
+    others = ([p for p in folder.iterdir() if p not in mine and not (has_lock and p == lock)]
+              if folder.is_dir() else [])
     return {
         "path": str(folder),
         "exists": folder.is_dir(),
@@ -165,6 +236,7 @@ def cache_summary(folder: str | os.PathLike) -> dict:
         "files": len(files),
         "bytes": sum(p.stat().st_size for p in files),
         "other_files": len(others),
+        "lock_file": has_lock,
     }
 
 

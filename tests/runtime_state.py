@@ -11,8 +11,8 @@ import jax
 from jturbo import runtime
 
 _OPTIONS = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs",
-            "jax_persistent_cache_min_entry_size_bytes")
-_ENVS = (runtime.CACHE_ENV, *runtime.LEGACY_CACHE_ENVS, runtime.NO_CACHE_ENV, "XDG_CACHE_HOME")
+            "jax_persistent_cache_min_entry_size_bytes", "jax_compilation_cache_max_size")
+_ENVS = (runtime.CACHE_ENV, *runtime.LEGACY_CACHE_ENVS, runtime.NO_CACHE_ENV, runtime.MAX_BYTES_ENV, "XDG_CACHE_HOME")
 
 
 @contextlib.contextmanager

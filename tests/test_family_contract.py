@@ -256,3 +256,37 @@ def test_no_import_cycles_inside_the_model_fitting_and_lab_layers():
         chains = [(a, b) for a in graph.modules if a.startswith(package + ".")
                   for b in graph.find_modules_directly_imported_by(a) if b.startswith(above)]
         assert chains == []
+
+
+# ---- the solver options object reaches every family's fit (issue 28 item 3) -------------------------------
+@pytest.mark.parametrize("name", FAMILIES)
+def test_every_family_takes_the_solver_options_object(name):
+    """``fit(m, solver=SolverOptions(...))``: a family that forwards solver options gets the set fields as
+    its keyword options; one that does not refuses them by name, before any work."""
+    from jturbo.fitting import SolverOptions
+
+    fam = registry_of(name).get_family(name)
+    named, var_kw = fam.fit_options()
+    opts = SolverOptions(rtol=1e-9, max_steps=7)
+    if var_kw or {"rtol", "max_steps"} <= set(named):
+        assert fam.merge_solver_options(opts, {"x": 1}) == {"x": 1, "rtol": 1e-9, "max_steps": 7}
+        with pytest.raises(FamilyError, match="max_steps given both"):
+            fam.merge_solver_options(opts, {"max_steps": 3})
+    else:
+        with pytest.raises(FamilyError, match=f"{name}: its fit takes no solver options"):
+            fam.fit(_map_of(name), solver=opts)
+    with pytest.raises(FamilyError, match="must be a jturbo.fitting.SolverOptions"):
+        fam.fit(_map_of(name), solver={"rtol": 1e-9})
+
+
+def test_solver_options_object_equals_the_keywords_in_a_real_fit():
+    from jturbo.fitting import SolverOptions
+
+    m = fit_cache.bundled_map("compressor")
+    a = QuadraticBaseline().fit(m, solver=SolverOptions(max_steps=20, rtol=1e-12))
+    b = QuadraticBaseline().fit(m, max_steps=20, rtol=1e-12)
+    c = jturbo.fit(m, family=QuadraticBaseline(), solver=SolverOptions(max_steps=20, rtol=1e-12))
+    for x, y, z in zip(*(jax.tree_util.tree_leaves(f.params) for f in (a, b, c))):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(z))
+    assert a.results["flow"].n_steps <= 20

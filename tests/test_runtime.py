@@ -136,7 +136,7 @@ def test_summary_and_clear_touch_only_the_cache_files(tmp_path):
     assert (tmp_path / f"outside-{HEX}-cache").read_text() == "target of a link"
     assert runtime.cache_summary(tmp_path / "missing") == {
         "path": str(tmp_path / "missing"), "exists": False, "entries": 0, "files": 0, "bytes": 0,
-        "other_files": 0}
+        "other_files": 0, "lock_file": False}
     assert runtime.clear_cache(tmp_path / "missing")["removed"] == 0
 
 
@@ -172,3 +172,72 @@ def test_a_second_process_loads_what_the_first_compiled(tmp_path):
     assert warm["hits"] >= 1 and warm["misses"] == 0
     assert cold["y"] == warm["y"]
     assert runtime.cache_summary(tmp_path / "c")["entries"] == cold["misses"]
+
+
+# ---- the size bound of the cache (issue 28 item 4) ---------------------------------------------------------
+@pytest.mark.parametrize("value, expected", [
+    (None, 2 * 1024**3), ("1000", 1000), ("512M", 512 * 1024**2), ("2G", 2 * 1024**3), ("1.5k", 1536),
+    ("64MiB", 64 * 1024**2), ("-1", -1), ("unlimited", -1)])
+def test_max_bytes_from_the_environment(clean, value, expected):
+    if value is not None:
+        clean.setenv("JTURBO_CACHE_MAX_BYTES", value)
+    assert runtime.max_cache_bytes() == expected
+
+
+@pytest.mark.parametrize("value", ["lots", "0", "12 parsecs", "-5", "1T"])
+def test_a_bad_max_bytes_is_a_clear_error_before_anything_changes(clean, tmp_path, value):
+    clean.setenv("JTURBO_CACHE_MAX_BYTES", value)
+    with pytest.raises(runtime.CacheSettingError, match="JTURBO_CACHE_MAX_BYTES"):
+        runtime.enable_cache(tmp_path / "c")
+    assert jax.config.jax_compilation_cache_dir is None and not (tmp_path / "c").exists()
+
+
+def test_enable_sets_the_bound_where_jax_can_enforce_it(clean, tmp_path):
+    clean.setenv("JTURBO_CACHE_MAX_BYTES", "300M")
+    clean.setattr(runtime, "filelock_available", lambda: True)
+    assert runtime.cache_bound() == (300 * 1024**2, "$JTURBO_CACHE_MAX_BYTES")
+    assert runtime.enable_cache(tmp_path / "c") == tmp_path / "c"
+    assert jax.config.jax_compilation_cache_max_size == 300 * 1024**2
+    clean.setenv("JTURBO_CACHE_MAX_BYTES", "400M")  # a changed bound is applied by the next call
+    assert runtime.enable_cache(tmp_path / "c") == tmp_path / "c"
+    assert jax.config.jax_compilation_cache_max_size == 400 * 1024**2
+    # without filelock JAX cannot bound the cache (it would refuse to compile): no bound, and the reason
+    clean.setattr(runtime, "filelock_available", lambda: False)
+    bound, why = runtime.cache_bound()
+    assert bound == -1 and "filelock" in why
+    assert runtime.enable_cache(tmp_path / "c") == tmp_path / "c"
+    assert jax.config.jax_compilation_cache_max_size == -1
+
+
+def test_the_lock_file_is_no_entry_and_survives_clear(tmp_path):
+    folder = tmp_path / "cache"
+    expected = _fake_cache(folder)
+    (folder / ".lockfile").write_text("")
+    s = runtime.cache_summary(folder)
+    assert {k: s[k] for k in expected} == expected and s["lock_file"] is True
+    assert runtime.clear_cache(folder)["removed"] == 3
+    assert (folder / ".lockfile").exists()
+
+
+_BOUNDED_CHILD = """
+import json
+import jax, jax.numpy as jnp
+from jturbo import runtime
+folder = runtime.enable_cache()
+for k in range(3):
+    jax.jit(lambda x, k=k: jnp.sin(x) * (k + 2.0))(jnp.arange(5.0)).block_until_ready()
+print(json.dumps({"max": jax.config.jax_compilation_cache_max_size, **runtime.cache_summary(folder)}))
+"""
+
+
+def test_a_bounded_cache_in_a_real_process_keeps_its_lock_out_of_the_entries(tmp_path):
+    """Where filelock is installed (a jturbo dependency): JAX bounds the cache and keeps its lock file."""
+    pytest.importorskip("filelock")
+    env = dict(os.environ, PYTHONPATH=str(REPO), JTURBO_CACHE_DIR=str(tmp_path / "c"),
+               JTURBO_CACHE_MAX_BYTES="64M")
+    env.pop("JTURBO_NO_CACHE", None)
+    p = subprocess.run([sys.executable, "-c", _BOUNDED_CHILD], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout.strip().splitlines()[-1])
+    assert d["max"] == 64 * 1024**2 and d["entries"] >= 3 and d["other_files"] == 0
+    assert d["lock_file"] is True and d["bytes"] <= 64 * 1024**2

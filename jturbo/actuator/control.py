@@ -125,7 +125,7 @@ def fit_fopdt(t, y, du, t_step=0.0):
 
     Returns ``(FOPDT, FitResult)``; T and L constrained positive (``jturbo.fitting`` transforms).
     """
-    from jturbo.fitting import Identity, Positive, least_squares
+    from jturbo.fitting import Identity, Positive, SolverOptions, least_squares
 
     start = fopdt_two_point(t, y, du, t_step)
     t = jnp.asarray(t, float)
@@ -134,7 +134,7 @@ def fit_fopdt(t, y, du, t_step=0.0):
     p0 = {"K": start.K, "T": start.T, "L": max(start.L, 1e-3), "y0": y0}
     tr = {"K": Identity(), "T": Positive(), "L": Positive(), "y0": Identity()}
     res = least_squares(_fopdt_residual, p0, (t, y, jnp.asarray(du, float), jnp.asarray(t_step, float)),
-                        transform=tr, max_steps=100)
+                        transform=tr, options=SolverOptions(max_steps=100))
     p = res.params
     return FOPDT(float(p["K"]), float(p["T"]), float(p["L"])), res
 

@@ -231,7 +231,7 @@ def simulate_dataset(model_params, p_tank0, data: Dataset, *, consts: ActuatorCo
     return jax.vmap(one)(data.t_in, data.pwm, data.volt, data.p_amb, y0, data.t_out)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def make_residual(*, consts: ActuatorConstants = REFERENCE_CONSTANTS, dahl: bool = False,
                   options: SolverOptions = SolverOptions()):
     """``residual(params, data) -> r`` with params ``{"model": {...}, "p_tank0": (E,)}`` (pure JAX).
@@ -418,12 +418,13 @@ def _least_squares(residual, params0, data, *, transform, free, max_steps):
     """Adapter to the package's fitting engine (``jturbo.fitting.least_squares``: Levenberg-Marquardt,
     forward-mode Jacobians). The covariance is computed here (:func:`jacobian_function`), from the same
     compiled Jacobian that the hysteresis test needs, so the engine is asked not to."""
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     # rtol 1e-6 on the cost: 1e-6 of a chi-square of ~n is far below any statistical meaning, and the
     # adaptive ODE solution makes the cost noisy at the ~1e-8 level, where LM would only creep
-    return least_squares(residual, params0, data, method="lm", transform=transform, free=free,
-                         max_steps=max_steps, rtol=1e-6, atol=1e-10, gtol=1e-8, covariance=False)
+    return least_squares(residual, params0, data, transform=transform, free=free,
+                         options=SolverOptions(method="lm", max_steps=max_steps, rtol=1e-6, atol=1e-10, gtol=1e-8,
+                                               covariance=False))
 
 
 def _transforms(names):
@@ -440,7 +441,7 @@ def _transforms(names):
     return {"model": model, "p_tank0": Positive()}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def jacobian_function(*, consts: ActuatorConstants = REFERENCE_CONSTANTS, options: SolverOptions = SolverOptions()):
     """Jitted ``f(theta, p_tank0, data) -> (r, J)`` of the weighted residual of the model *with* Dahl
     friction, ``theta`` ordered as :data:`ALL_PARAMS`, ``J = dr/d[theta, p_tank0]`` (forward mode

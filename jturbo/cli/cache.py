@@ -6,11 +6,12 @@ else a folder already given to JAX, else ``~/.cache/jturbo/jax``; ``JTURBO_NO_CA
 create the folder or switch the cache on.
 
 ``info`` prints the folder, where that choice came from, the number of compiled programs (entries), the
-cache files and their total size, and how many other files the folder holds. ``clear`` deletes the
+cache files and their total size, how many other files the folder holds (JAX's lock file ``.lockfile`` is
+neither an entry nor an other file) and the size bound (:func:`jturbo.runtime.cache_bound`). ``clear`` deletes the
 cache files only (JAX's ``<name>-<sha256>-cache`` / ``-atime`` files directly in the folder,
 :func:`jturbo.runtime.clear_cache`); other files, sub-folders, links and the folder itself stay. With
 the cache disabled both print that and exit 0. ``--json``: one object, ``{"path", "source", "enabled",
-"exists", "entries", "files", "bytes", "other_files"}`` (info) or ``{"path", "source", "enabled",
+"exists", "entries", "files", "bytes", "other_files", "lock_file", "max_bytes", "bound"}`` (info) or ``{"path", "source", "enabled",
 "removed", "bytes"}`` (clear); ``path`` is null when disabled.
 """
 
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import json
 
-from jturbo.runtime import cache_location, cache_summary, clear_cache
+from jturbo.runtime import cache_bound, cache_location, cache_summary, clear_cache
 
 
 def register(subparsers) -> None:
@@ -52,7 +53,8 @@ def run(args) -> int:
         if folder is not None:
             d.update(cache_summary(folder))
         else:
-            d.update(exists=False, entries=0, files=0, bytes=0, other_files=0)
+            d.update(exists=False, entries=0, files=0, bytes=0, other_files=0, lock_file=False)
+        d["max_bytes"], d["bound"] = cache_bound()
         if args.json:
             print(json.dumps(d))
         elif folder is None:
@@ -61,6 +63,8 @@ def run(args) -> int:
             print(f"compilation cache: {folder} ({source}{'' if d['exists'] else ', does not exist yet'})")
             print(f"entries: {d['entries']} compiled programs, {d['files']} files, {_size(d['bytes'])}"
                   + (f"; {d['other_files']} other files (not the cache's)" if d["other_files"] else ""))
+            print(f"size bound: {_size(d['max_bytes']) if d['max_bytes'] > 0 else 'none'} ({d['bound']})"
+                  + ("; JAX's lock file present" if d["lock_file"] else ""))
         return 0
     d.update(clear_cache(folder) if folder is not None else {"removed": 0, "bytes": 0})
     if args.json:

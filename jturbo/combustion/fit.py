@@ -48,7 +48,7 @@ from jturbo.combustion.single_zone import (DEFAULT_OVERSAMPLE, DEFAULT_PICARD, S
 from jturbo.combustion.wiebe import (A_DEFAULT, DoubleWiebe, SingleWiebe, burn_rate, burned_fraction,
                                      single_from_burn_angles)
 from jturbo.errors import FitError, JturboError
-from jturbo.fitting import FitResult, Identity, Interval, Positive, fit_batch
+from jturbo.fitting import FitResult, Identity, Interval, Positive, SolverOptions, fit_batch
 from jturbo.traces import PressureTrace
 
 MODELS = ("single", "double")
@@ -187,7 +187,7 @@ def fit_burned_fraction(theta_deg, xb, *, model: str = "single", window=None, fi
     say(f"fit stage 1/1: {len(starts)} start(s), up to {max_steps} LM steps")
     t0 = time.perf_counter()
     res = fit_batch(_burned_residual, _stack(starts), data, data_in_axes=None, transform=WIEBE_TRANSFORMS[model],
-                    free=_wiebe_free(model, fit_a), max_steps=max_steps)
+                    free=_wiebe_free(model, fit_a), options=SolverOptions(max_steps=max_steps))
     _, best = _best_of(res)
     say(f"fit stage 1/1 done in {time.perf_counter() - t0:.1f} s: best cost {float(best.cost):.4g} "
         f"(burned-fraction RMSE {np.sqrt(2.0 * float(best.cost) / th.size):.3g})")
@@ -218,7 +218,7 @@ def fit_burned_fraction_batch(thetas, xbs, *, model: str = "single", fit_a: bool
         data_list.append(CurveData(jnp.asarray(tp), jnp.asarray(xp), 1.0))
     data = jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(v, float) for v in xs]), *data_list)
     res = fit_batch(_burned_residual, _stack(starts), data, weights=W, transform=WIEBE_TRANSFORMS[model],
-                    free=_wiebe_free(model, fit_a), max_steps=max_steps)
+                    free=_wiebe_free(model, fit_a), options=SolverOptions(max_steps=max_steps))
     W_cls = SingleWiebe if model == "single" else DoubleWiebe
     out, metrics = [], []
     for k, (t, x) in enumerate(curves):
@@ -244,7 +244,7 @@ def fit_heat_release_rate(theta_deg, hrr_J_deg, *, model: str = "single", window
     starts = [w0] if model == "single" else [_sanitize_wiebe(double_from_single(w0, b, rr)) for b, rr in DOUBLE_STARTS]
     p0 = _stack([(w, q0) for w in starts])
     res = fit_batch(_hrr_residual, p0, data, data_in_axes=None, transform=(WIEBE_TRANSFORMS[model], Positive(0.0)),
-                    free=(_wiebe_free(model, fit_a), True), max_steps=max_steps)
+                    free=(_wiebe_free(model, fit_a), True), options=SolverOptions(max_steps=max_steps))
     _, best = _best_of(res)
     w = type(starts[0])(*[float(v) for v in best.params[0]])
     q = float(best.params[1])
@@ -261,7 +261,7 @@ class PressureData(NamedTuple):
     scale: float
 
 
-@lru_cache(maxsize=None)
+@lru_cache(maxsize=128)
 def pressure_residual(oversample: int = DEFAULT_OVERSAMPLE, n_picard: int = DEFAULT_PICARD,
                       heat_transfer: bool = True):
     """The residual function (model - measured pressure)/scale for one model configuration (cached, so that
@@ -482,7 +482,7 @@ def _solve_pressure(model, estimate, p0s, data_list, weights, oversample, n_pica
     data = jax.tree_util.tree_map(lambda *xs: jnp.stack([jnp.asarray(x, float) for x in xs]), *data_list)
     return fit_batch(pressure_residual(oversample, n_picard, heat_transfer), _stack(p0s), data,
                      weights=np.asarray(weights, float), transform=pressure_transforms(model),
-                     free=pressure_free(model, estimate), max_steps=max_steps)
+                     free=pressure_free(model, estimate), options=SolverOptions(max_steps=max_steps))
 
 
 def _variants(p: SingleZoneParams, k: int) -> list[SingleZoneParams]:

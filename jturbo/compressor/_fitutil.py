@@ -21,6 +21,8 @@ import dataclasses
 
 import numpy as np
 
+from jturbo.padding import bucket_size, pad_to, point_mask  # noqa: F401 (point_mask: re-exported)
+
 POINT_BUCKETS = (64, 256, 1024, 4096, 16384, 65536)
 HOLD_WEIGHT = 1e3
 WEAK_PRIOR_WEIGHT = 1e-5
@@ -28,19 +30,12 @@ WEAK_PRIOR_WEIGHT = 1e-5
 
 def pad_points(a, size: int) -> np.ndarray:
     """``a`` padded to ``size`` by repeating its last value (the padding is masked by zero weights)."""
-    a = np.asarray(a, float)
-    return np.concatenate([a, np.repeat(a[-1:], size - a.shape[0])])
+    return pad_to(np.asarray(a, float), size)
 
 
 def bucket(n: int, buckets=POINT_BUCKETS) -> int:
-    """Smallest bucket size >= n."""
-    from jturbo.fitting import bucket_size
-
-    return bucket_size(int(n), buckets)
-
-
-def point_mask(n: int, size: int) -> np.ndarray:
-    return np.concatenate([np.ones(int(n)), np.zeros(int(size) - int(n))])
+    """Smallest bucket size >= n (:func:`jturbo.padding.bucket_size`)."""
+    return bucket_size(n, buckets)
 
 
 def with_data_dof(res, n_data: int, n_held: int = 0):

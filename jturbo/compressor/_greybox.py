@@ -23,6 +23,7 @@ from jax.flatten_util import ravel_pytree
 
 from jturbo.compressor import scales as sc
 from jturbo.maps import CompressorMap
+from jturbo.padding import bucket_size, pad_to
 
 #: per-point array sizes a map is padded to (larger maps: a multiple of the last). One size for every
 #: canonical map: each fit stage compiles once (~5-10 s on a CI core) and a padded point costs ~nothing.
@@ -30,11 +31,8 @@ POINT_BUCKETS = (256,)
 
 
 def bucket(n: int, buckets=POINT_BUCKETS) -> int:
-    for b in buckets:
-        if n <= b:
-            return b
-    step = buckets[-1]
-    return int(np.ceil(n / step) * step)
+    """Smallest bucket >= n, above the largest its next multiple (:func:`jturbo.padding.bucket_size`)."""
+    return bucket_size(n, buckets, beyond="multiple")
 
 
 @dataclass(frozen=True)
@@ -94,11 +92,9 @@ def padded_points(m: CompressorMap, size: int | None = None) -> dict:
     """
     n = m.n_points
     size = bucket(n) if size is None else size
-    pad = size - n
 
-    def p(a, fill=None):
-        a = np.asarray(a, float)
-        return jnp.asarray(np.concatenate([a, np.full(pad, a[0] if fill is None else fill)]))
+    def p(a, fill="first"):
+        return jnp.asarray(pad_to(np.asarray(a, float), size, fill))
 
     eff = np.asarray(m.efficiency, float) if m.efficiency is not None else np.full(n, 0.5)
     eff_w = (eff > 0).astype(float) if m.efficiency is not None else np.zeros(n)
@@ -134,9 +130,10 @@ def solve(residual, to_physical, z0, data, weights, *, max_steps: int, **lsq) ->
     the compiled solver is reused). The std is ``sqrt(diag(J C J^T))`` with ``C`` the covariance of ``z``
     and ``J`` the Jacobian of ``to_physical`` (``nan`` where the covariance is unavailable).
     """
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
-    res = least_squares(residual, z0, data, weights=weights, max_steps=max_steps, **lsq)
+    res = least_squares(residual, z0, data, weights=weights,
+                        options=SolverOptions.from_keywords(max_steps=max_steps, **lsq))
     ctx = data["ctx"]
     z = jax.tree_util.tree_map(lambda a: np.asarray(a, float), res.params)
     params, J = _physical_and_jacobian(to_physical)(z, ctx)
@@ -156,7 +153,7 @@ def solve(residual, to_physical, z0, data, weights, *, max_steps: int, **lsq) ->
     return Solved(res, params, std)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _physical_and_jacobian(to_physical):
     """jit of (z, ctx) -> (to_physical(z, ctx), d flat(physical) / d flat(z)), compiled once per map."""
 

@@ -127,7 +127,7 @@ class AbstractCompressorFamily(AbstractFamily):
 def fit_joint(family: AbstractCompressorFamily, m: CompressorMap, direction: str = "II", *,
               weights=None, max_steps: int = 300, **lsq_options) -> CompressorFit:
     """Joint fit: all flow parameters on all points, then all efficiency parameters on all points."""
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     direction = family.check_direction(direction)
     scales, nominal = scales_for(m)
@@ -137,7 +137,8 @@ def fit_joint(family: AbstractCompressorFamily, m: CompressorMap, direction: str
     data["scales"] = scales
     data["eff_params"] = p0["eff"]
     res_flow = least_squares(flow_residual(family, direction), p0["flow"], data, weights=weights,
-                             transform=tr["flow"], max_steps=max_steps, **lsq_options)
+                             transform=tr["flow"],
+                             options=SolverOptions.from_keywords(max_steps=max_steps, **lsq_options))
     params = {"flow": res_flow.params, "eff": p0["eff"]}
     results = {"flow": res_flow}
     eff_fitted = bool(family.predicts_efficiency and map_has_efficiency(m))
@@ -146,7 +147,7 @@ def fit_joint(family: AbstractCompressorFamily, m: CompressorMap, direction: str
         data_e["flow_params"] = res_flow.params
         del data_e["eff_params"]
         res_eff = least_squares(efficiency_residual(family), p0["eff"], data_e, transform=tr["eff"],
-                                max_steps=max_steps, **lsq_options)
+                                options=SolverOptions.from_keywords(max_steps=max_steps, **lsq_options))
         params["eff"] = res_eff.params
         results["efficiency"] = res_eff
     fit = CompressorFit(family, params, scales, direction, results, nominal, map_name=m.meta.name,

@@ -96,6 +96,7 @@ from jturbo.compressor.reduced import (head_from_pressure_ratio, mass_flow_from_
                                        reduced_speed)
 from jturbo.compressor.scales import Scales, scales_for
 from jturbo.maps import CompressorMap
+from jturbo.padding import bucket_size
 
 #: lower bound of the super-ellipse exponent: C > 1.5 keeps the slope Hoelder-1/2 continuous at the ZSL
 C_MIN = 1.5
@@ -313,9 +314,7 @@ def _line_residual(u, d):
 
 
 def _bucket(n, buckets):
-    from jturbo.fitting import bucket_size
-
-    return bucket_size(int(n), buckets)
+    return bucket_size(n, buckets)
 
 
 def fit_lines(m: CompressorMap, scales: Scales) -> dict:
@@ -323,7 +322,7 @@ def fit_lines(m: CompressorMap, scales: Scales) -> dict:
 
     Returns per-line arrays ``n, q_zs, pi_zs, q_ch, C`` (reduced units) in ascending speed.
     """
-    from jturbo.fitting import fit_batch
+    from jturbo.fitting import SolverOptions, fit_batch
 
     zs, ch = zero_slope_points(m), choke_points(m)
     k = scales.k
@@ -367,8 +366,8 @@ def fit_lines(m: CompressorMap, scales: Scales) -> dict:
         weights.append(weights[-1])
     u0 = np.concatenate([u0, np.repeat(u0[-1:], b_size - n_real, axis=0)])
     data_b = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *datasets)
-    res = fit_batch(_line_residual, u0, data_b, weights=np.stack(weights), max_steps=100,
-                    covariance=False)
+    res = fit_batch(_line_residual, u0, data_b, weights=np.stack(weights),
+                    options=SolverOptions(max_steps=100, covariance=False))
     u = np.asarray(res.params)[:n_real]
     ok = np.all(np.isfinite(u), axis=1)
     u = np.where(ok[:, None], u, u0[:n_real])
@@ -528,7 +527,7 @@ def _direction_residual_i(flow_params, data):
 
 def _fit_staged(family: "Ellipse", m: CompressorMap, direction: str, *, max_steps: int = 400,
                 **lsq_options) -> CompressorFit:
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     scales, nominal = scales_for(m)
     n_coef = family._n_coef(m.n_lines)
@@ -557,7 +556,8 @@ def _fit_staged(family: "Ellipse", m: CompressorMap, direction: str, *, max_step
         centre, w_prior = prior_weights(start, n_coef, family.choke, zero_flow_free, max_order)
         data["prior"] = centre
         return least_squares(residual, start, data, weights=np.concatenate([w_data, w_prior]),
-                             transform=tr["flow"], free=free, max_steps=max_steps, **lsq_options)
+                             transform=tr["flow"], free=free,
+                             options=SolverOptions.from_keywords(max_steps=max_steps, **lsq_options))
 
     # two paths from the stage-2 start, the better one kept (both reuse one compiled solver):
     # all orders at once, and the continuation constant + linear base functions first, then all

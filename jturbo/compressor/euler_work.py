@@ -159,7 +159,7 @@ def fit_efficiency(m, scales: Scales, h_model, floor: float = DEFAULT_FLOOR, *, 
 
     Points with efficiency 0 (gas-turbine padding rows) are masked. Returns a FitResult.
     """
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     if m.efficiency is None:
         from jturbo.compressor.base import FamilyError
@@ -180,5 +180,5 @@ def fit_efficiency(m, scales: Scales, h_model, floor: float = DEFAULT_FLOOR, *, 
     centre, w_prior = prior_rows(p0, {k: np.full(np.shape(v), WEAK_PRIOR_WEIGHT) for k, v in p0.items()})
     data["prior"] = np.asarray(centre)
     res = least_squares(_efficiency_residual, p0, data, weights=np.concatenate([w, w_prior]),
-                        transform=transforms(), max_steps=max_steps, **lsq_options)
+                        transform=transforms(), options=SolverOptions.from_keywords(max_steps=max_steps, **lsq_options))
     return with_data_dof(res, int(np.sum(eta > 0)))

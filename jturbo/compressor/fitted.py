@@ -15,25 +15,25 @@ cached per family so that their identity, and hence their compiled solver, is st
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.compressor.scales import Scales
-from jturbo.family import AbstractFamily, FamilyError, FamilyFit, is_traced, traced_call
+from jturbo.family import AbstractFamily, DirectedFit, FamilyError, FitRecord, is_traced, traced_call
 from jturbo.maps import CompressorMap
+from jturbo.padding import chunked_size, pad_to
 
 
 # ---- the fitted model -----------------------------------------------------------------------------
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vmapped(family: AbstractFamily, method: str):
     fn = getattr(family, method)
     return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vmapped_limits(family: AbstractFamily):
     return jax.jit(jax.vmap(family.flow_limits, in_axes=(None, None, 0)))
 
@@ -53,14 +53,7 @@ PREDICT_BUCKETS = (65536, 262144, 1048576)
 def _predict_bucket(n: int) -> int:
     """The padded size of a prediction call of ``n`` points (a multiple of the chunk up to the chunked
     range, then the next bucket)."""
-    if n <= 0:
-        return 0
-    if n <= PREDICT_CHUNK * PREDICT_CHUNKS:
-        return -(-n // PREDICT_CHUNK) * PREDICT_CHUNK
-    for b in PREDICT_BUCKETS:
-        if n <= b:
-            return b
-    return n
+    return chunked_size(n, PREDICT_CHUNK, PREDICT_CHUNKS, PREDICT_BUCKETS)
 
 
 def _evaluate(fn, *arrays):
@@ -70,7 +63,7 @@ def _evaluate(fn, *arrays):
     n = arrays[0].shape[0]
     size = _predict_bucket(n)
     if size > n:
-        arrays = [np.concatenate([a, np.full(size - n, a[-1])]) for a in arrays]
+        arrays = [pad_to(a, size) for a in arrays]
     step = PREDICT_CHUNK if size <= PREDICT_CHUNK * PREDICT_CHUNKS else size
     parts = [jax.tree_util.tree_map(np.asarray, fn(*(jnp.asarray(a[i:i + step]) for a in arrays)))
              for i in range(0, size, step)]
@@ -80,7 +73,7 @@ def _evaluate(fn, *arrays):
 
 
 @dataclass
-class CompressorFit(FamilyFit):
+class CompressorFit(FitRecord, DirectedFit):
     """A fitted compressor family: parameters, fit diagnostics and vectorised predictions.
 
     Attributes:
@@ -97,16 +90,8 @@ class CompressorFit(FamilyFit):
             ``predicts_efficiency``); False for a map without efficiency data.
     """
 
-    family: AbstractFamily
-    params: dict
-    scales: Scales
-    direction: str
-    results: dict = field(default_factory=dict)
-    nominal: tuple[str, ...] = ()
-    notes: list[str] = field(default_factory=list)
-    map_name: str | None = None
-    param_std: dict | None = None
-    efficiency_fitted: bool | None = None
+    # the fields (in this order): family, params, scales (Scales), direction; results, nominal, notes,
+    # map_name, param_std, efficiency_fitted (jturbo.family.DirectedFit and FitRecord)
 
     def _call(self, method, speed, x):
         if is_traced(speed, x):  # inside the caller's jax.jit / grad / vmap: a traceable JAX expression
@@ -185,7 +170,7 @@ def map_arrays(m: CompressorMap) -> dict:
     }
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def flow_residual(family: AbstractFamily, direction: str):
     """Residual of the flow fit: relative error of the predicted variable (cached per family)."""
     if direction == "II":
@@ -207,7 +192,7 @@ def flow_residual(family: AbstractFamily, direction: str):
     return residual
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def efficiency_residual(family: AbstractFamily):
     """Residual of the efficiency fit: error in efficiency (fraction), zero-weight padding points."""
 

@@ -32,7 +32,7 @@ from jturbo.maps import CompressorMap
 JOINT_MAX_STEPS = 300
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _masked(residual):
     """``residual`` with the residuals of unfitted points set to 0 (cached: stable identity)."""
 
@@ -67,7 +67,7 @@ def fit_joint_batch(family, problems, direction: str = "II", *, max_steps: int =
     Raises ``ValueError`` when the problems cannot share one solve (different parameter structures or
     transforms): callers then fit them one by one.
     """
-    from jturbo.fitting import fit_batch
+    from jturbo.fitting import SolverOptions, fit_batch
 
     direction = family.check_direction(direction)
     problems = [(m, np.asarray(mask, bool)) for m, mask in problems]
@@ -89,7 +89,8 @@ def fit_joint_batch(family, problems, direction: str = "II", *, max_steps: int =
         data.append(arrays)
         masks.append(w)
     res_flow = fit_batch(_masked(flow_residual(family, direction)), _stack([p0["flow"] for p0 in p0s]),
-                         _stack(data), weights=np.stack(masks), transform=tr["flow"], max_steps=max_steps)
+                         _stack(data), weights=np.stack(masks), transform=tr["flow"],
+                         options=SolverOptions(max_steps=max_steps))
     flows = [res_flow[i] for i in range(len(problems))]
     res_effs = [None] * len(problems)
     with_eff = [i for i, s in enumerate(subs) if family.predicts_efficiency and s.efficiency is not None]
@@ -102,7 +103,7 @@ def fit_joint_batch(family, problems, direction: str = "II", *, max_steps: int =
             data_e.append(d)
         res_eff = fit_batch(_masked(efficiency_residual(family)), _stack([p0s[i]["eff"] for i in with_eff]),
                             _stack(data_e), weights=np.stack([data[i]["eff_weight"] for i in with_eff]),
-                            transform=tr["eff"], max_steps=max_steps)
+                            transform=tr["eff"], options=SolverOptions(max_steps=max_steps))
         for j, i in enumerate(with_eff):
             res_effs[i] = res_eff[j]
     fits = []

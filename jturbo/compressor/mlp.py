@@ -485,12 +485,13 @@ class CompressorMLP(AbstractCompressorFamily):
     def _physics_polish(self, m, data, starts, weight, direction, free, lsq):
         """The ``starts`` (the plain multistart's ``POLISH_STARTS`` best distinct starts, winner first),
         refitted with the physics penalties in one batch (``fit_batch``); the lowest penalised cost wins."""
-        from jturbo.fitting import fit_batch
+        from jturbo.fitting import SolverOptions, fit_batch
 
         p_batch = jax.tree_util.tree_map(lambda *a: np.stack(a), *starts)
         data = dict(data, grid=self._grid(m), weight=jnp.asarray(weight))
         batch = fit_batch(_POLISH_RESIDUALS[(direction, True, self.activation)], p_batch, data, data_in_axes=None,
-                          free=free, method="lm", max_steps=POLISH_STEPS, covariance=False, **lsq)
+                          free=free, options=SolverOptions.from_keywords(method="lm", max_steps=POLISH_STEPS,
+                                                                       covariance=False, **lsq))
         pc = np.where(np.isfinite(batch.cost), batch.cost, np.inf)
         k = int(np.argmin(pc))
         n_data = 2 * len(np.asarray(data["w"])) if direction == "II" else len(np.asarray(data["w"]))
@@ -514,7 +515,7 @@ class CompressorMLP(AbstractCompressorFamily):
                 max_steps: int | None = None, n_starts: int | None = None, **lsq) -> MLPFit:
         """Multistart fit (module docstring), ``penalty`` built into it; options override the family's
         fields for this fit."""
-        from jturbo.fitting import least_squares, multistart
+        from jturbo.fitting import SolverOptions, least_squares, multistart
 
         weight = penalty.weight
         n_starts = int(self.n_starts if n_starts is None else n_starts)
@@ -547,7 +548,8 @@ class CompressorMLP(AbstractCompressorFamily):
             data_ms = dict(data, grid=self._grid(m), weight=jnp.asarray(weight)) if all_penalised else data
             best, summary = multistart(_RESIDUALS[(direction, all_penalised, self.activation)], p0["flow"], data_ms,
                                        n_starts=n_starts, seed=int(self.seed), bounds=self.start_bounds(p0),
-                                       free=free, method=self.method, max_steps=max_steps, covariance=False, **lsq)
+                                       free=free, options=SolverOptions.from_keywords(
+                                           method=self.method, max_steps=max_steps, covariance=False, **lsq))
             costs = np.where(np.isfinite(summary.costs), summary.costs, np.inf)
             if np.isfinite(costs).any() and costs.min() < costs[summary.best_index]:
                 # the engine prefers converged starts; a network start stopped by max_steps at a lower cost wins
@@ -573,7 +575,8 @@ class CompressorMLP(AbstractCompressorFamily):
             residual = _RESIDUALS[(direction, False, self.activation)]
         if not bool(best.converged) and self.method == "lm":
             # the winner alone continues to convergence (one start: cheap); keep it only if it is not worse
-            more = least_squares(residual, best.params, data, free=free, max_steps=FINAL_STEPS, covariance=False, **lsq)
+            more = least_squares(residual, best.params, data, free=free, options=SolverOptions.from_keywords(
+                max_steps=FINAL_STEPS, covariance=False, **lsq))
             if np.isfinite(more.cost) and more.cost <= best.cost:
                 best = more
         flow = jax.tree_util.tree_map(lambda a: np.asarray(a, float), best.params)

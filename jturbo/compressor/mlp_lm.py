@@ -107,7 +107,7 @@ def rows_only(theta, U, out_fn, aux, n_in, hidden, n_out, activation):
     return out_fn(Y, aux).T.reshape(-1)
 
 
-@lru_cache(maxsize=None)
+@lru_cache(maxsize=128)
 def _block_order(n_in: int, hidden: int, n_out: int) -> np.ndarray:
     """Flat-layout index of every coefficient in the block order of :func:`normal_equations`:
     first layer ``(i, j)`` for i = 0..n_in (i = n_in: the bias b1), then per output k its second layer

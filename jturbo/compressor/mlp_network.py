@@ -17,6 +17,7 @@ import numpy as np
 
 from jturbo.guards import soft_unit
 from jturbo.maps import CompressorMap
+from jturbo.padding import bucket_size, pad_to, point_mask
 
 #: point-count buckets of the padded data (masked by zero weights)
 MLP_BUCKETS = (64, 128, 256, 512, 1024, 4096, 16384, 65536)
@@ -72,15 +73,12 @@ def eta_of(y):
 
 
 def _padded(m: CompressorMap, efficiency_weight: float = 1.0) -> dict:
-    from jturbo.fitting import bucket_size
-
     n = m.n_points
     size = bucket_size(n, MLP_BUCKETS)
-    mask = np.concatenate([np.ones(n), np.zeros(size - n)])
+    mask = point_mask(n, size)
 
     def pad(a):
-        a = np.asarray(a, float)
-        return np.concatenate([a, np.repeat(a[-1:], size - n)])
+        return pad_to(np.asarray(a, float), size)
 
     eff = np.asarray(m.efficiency, float) if m.efficiency is not None else np.zeros(n)
     w_eff = (eff > 0).astype(float) if m.efficiency is not None else np.zeros(n)

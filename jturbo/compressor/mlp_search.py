@@ -122,6 +122,8 @@ def halving_search(direction: str, shape: tuple, activation: str, X0: np.ndarray
 
 
 _EXE: dict = {}
+#: compiled programs kept (the oldest is dropped beyond; a dropped one is compiled again when needed)
+EXE_KEPT = 32
 _LOCK = threading.Lock()  # the lab fits families in parallel threads
 
 
@@ -134,6 +136,8 @@ def _compiled(fn, args):
         exe = fn.lower(*args).compile()
         with _LOCK:
             exe = _EXE.setdefault(key, exe)
+            while len(_EXE) > EXE_KEPT:
+                _EXE.pop(next(iter(_EXE)))
     return exe
 
 

@@ -128,6 +128,7 @@ from jturbo.compressor.base import AbstractCompressorFamily, CompressorFit, Fami
 from jturbo.guards import soft_unit
 from jturbo.compressor.scales import Scales, scales_for
 from jturbo.maps import CompressorMap
+from jturbo.padding import bucket_size, pad_to
 
 NODE_BUCKETS = (64, 128, 256, 512, 1024, 4096)
 #: XLA's temporary buffers of the compiled Jacobian of the LOSO radius residual, per pair of padded nodes
@@ -162,10 +163,7 @@ MLP_STARTS = 64
 
 
 def _bucket(n: int, buckets) -> int:
-    for b in buckets:
-        if n <= b:
-            return b
-    return int(n)
+    return bucket_size(n, buckets, beyond="exact")
 
 
 def _jnp(tree):
@@ -177,8 +175,7 @@ def _np(tree):
 
 
 def _pad(a, size: int) -> np.ndarray:
-    a = np.asarray(a, float)
-    return np.concatenate([a, np.repeat(a[-1:], size - a.shape[0], axis=0)])
+    return pad_to(np.asarray(a, float), size)
 
 
 # ---- pure model pieces (module level: stable identities for the compile caches) ----------------------
@@ -236,7 +233,7 @@ def efficiency(opts, params, scales, speed, flow):
 
 
 # ---- residuals (cached per option tuple: one compilation per family configuration) -------------------
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def trend_pr_residual(opts):
     def residual(c, data):
         pred = jax.vmap(trend_pr, in_axes=(None, None, None, None, 0, 0))(
@@ -246,7 +243,7 @@ def trend_pr_residual(opts):
     return residual
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def trend_eff_residual(opts):
     def residual(d, data):
         pred = jax.vmap(T.efficiency, in_axes=(None, None, None, 0, 0, None))(
@@ -260,7 +257,7 @@ def _loso_masks(data):
     return data["mask"][None, :] * (data["line"][None, :] != data["line"][:, None])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def loso_pr_residual(opts):
     """LOSO relative error of Pi at every node, the node's own line left out (radii are the unknowns)."""
 
@@ -278,7 +275,7 @@ def loso_pr_residual(opts):
     return residual
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def loso_eff_residual(opts):
     """LOSO efficiency error at every node with efficiency (radii of the efficiency MLS are the unknowns)."""
 
@@ -297,7 +294,7 @@ def loso_eff_residual(opts):
     return residual
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def physics_pr_residual(opts):
     """[relative trend error on the nodes, physics_weight x penalties of the whole model on the grid]."""
     from jturbo.compressor import physics
@@ -558,7 +555,7 @@ def fit_mlp_trend(family: MLS, m: CompressorMap):
 
 def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weight: float = 0.0) -> CompressorFit:
     """The MLS fit of the module docstring (trend, LOSO radii, optional physics refit; then efficiency)."""
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     scales, nominal = scales_for(m)
     params = build_params(family, m, scales)
@@ -592,7 +589,8 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weig
             res = least_squares(trend_pr_residual(so), jnp.asarray(fp["trend"]["similarity"]),
                                 {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": fp["y"],
                                  "ref": fp["ref"], "mband": fp["mband"], "end": fp["end"]},
-                                weights=fp["mask"], free=T.similarity_free(m.n_lines), max_steps=max_steps)
+                                weights=fp["mask"], free=T.similarity_free(m.n_lines),
+                                options=SolverOptions(max_steps=max_steps))
             fp["trend"] = {"canova": kc, "similarity": np.asarray(res.params)}
             results["trend_above"] = res
     elif family.trend == "mlp":
@@ -606,7 +604,7 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weig
         res = least_squares(trend_pr_residual(opts), _jnp(fp["trend"]),
                             {"scales": scales, "speed": fp["speed"], "flow": fp["flow"], "y": fp["y"],
                              "ref": fp["ref"], "mband": fp["mband"], "end": fp["end"]},
-                            weights=fp["mask"], free=free, max_steps=max_steps)
+                            weights=fp["mask"], free=free, options=SolverOptions(max_steps=max_steps))
         fp["trend"] = _np(res.params)
         results["trend"] = res
     # 2. radii by LOSO
@@ -614,7 +612,7 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weig
         data = {"fp": _jnp({k: v for k, v in fp.items() if k != "log_r"}), "scales": scales,
                 "line": jnp.asarray(line), "mask": jnp.asarray(fp["mask"])}
         res = least_squares(loso_pr_residual(opts), jnp.asarray(fp["log_r"]), data, weights=fp["mask"],
-                            transform=tr, max_steps=max_steps)
+                            transform=tr, options=SolverOptions(max_steps=max_steps))
         fp["log_r"] = np.asarray(res.params)
         results["radii"] = res
     # 3. physics refit of the trend
@@ -642,7 +640,7 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weig
         # not a failure (the MLP family fits its networks the same way)
         cov = False if family.trend == "mlp" else "auto"
         res = least_squares(physics_pr_residual(opts), _jnp(fp["trend"]), data, weights=w, free=free,
-                            max_steps=max_steps, covariance=cov)
+                            options=SolverOptions(max_steps=max_steps, covariance=cov))
         fp["trend"] = _np(res.params)
         results["physics"] = res
         notes.append(f"mls: pressure-ratio trend refitted with physics penalties (weight {physics_weight:g})")
@@ -657,7 +655,7 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weig
             # constant trend: only d_00 (the mean logit) is free
             free = None if family.opts[3] != "none" else np.array([[True, False], [False, False], [False, False]])
             res = least_squares(trend_eff_residual(opts), jnp.asarray(ep["trend"]), data, weights=ep["mask"],
-                                free=free, max_steps=max_steps)
+                                free=free, options=SolverOptions(max_steps=max_steps))
             ep["trend"] = np.asarray(res.params)
             results["efficiency_trend"] = res
         if can_loso:
@@ -665,7 +663,7 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weig
                     "ep": _jnp({k: v for k, v in ep.items() if k != "log_r"}), "scales": scales,
                     "line": jnp.asarray(line), "mask": jnp.asarray(ep["mask"])}
             res = least_squares(loso_eff_residual(opts), jnp.asarray(ep["log_r"]), data, weights=ep["mask"],
-                                transform=tr, max_steps=max_steps)
+                                transform=tr, options=SolverOptions(max_steps=max_steps))
             ep["log_r"] = np.asarray(res.params)
             results["efficiency_radii"] = res
     else:
@@ -686,12 +684,12 @@ def fit_mls(family: MLS, m: CompressorMap, *, max_steps: int = 300, physics_weig
 
 
 # ---- reporting helpers -------------------------------------------------------------------------------------
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vm_extrapolating(family):
     return jax.jit(jax.vmap(family.extrapolating, in_axes=(None, None, 0, 0)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vm_diagnostics(family):
     def one(params, scales, s, q):
         fp = params["flow"]

@@ -235,7 +235,7 @@ def moment_system(basis_kind: str, w, du, dv, y):
     return A, b, mom[(0, 0)]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _shift_tables(top: int):
     """Constant tables of the binomial shift on the (top + 1) x (top + 1) moment grid: ``(C, E)`` with
     ``C[p, j] = binom(p, j)`` (0 for j > p) and ``E[p, j] = p - j`` (0 for j > p)."""
@@ -262,7 +262,7 @@ def _shifted_moments(raw, a, b, top: int):
     return _shift_matrix(a, top) @ raw @ _shift_matrix(b, top).T
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _raw_keys(top: int):
     """Monomials ``(j, l)``, j + l <= top, of the raw moments, and their places on the (top + 1)^2 grid
     (index into the moment vector with a 0 appended: grid entries with j + l > top read that 0)."""
@@ -277,7 +277,7 @@ def _on_grid(raw, grid):
     return jnp.concatenate([raw, jnp.zeros(1, raw.dtype)])[grid]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _moment_index(basis_kind: str, top: int):
     """Flat indices into the (top + 1)^2 moment grid of ``A_jk = M_(e_j + e_k)`` and of ``b_j = My_(e_j)``."""
     ex = EXPONENTS[basis_kind]

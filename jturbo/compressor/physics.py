@@ -269,7 +269,7 @@ def _ridge(params, data):
     return RIDGE * (flat - data["prior"]) / data["prior_scale"]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _polish_flow_residual(family, direction: str):
     data_res = flow_residual(family, direction)
 
@@ -283,7 +283,7 @@ def _polish_flow_residual(family, direction: str):
     return residual
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _polish_eff_residual(family):
     data_res = efficiency_residual(family)
 
@@ -328,7 +328,7 @@ def refine_with_physics(fit: CompressorFit, m: CompressorMap, weight: float, dir
     ``flow``/``efficiency`` are the polish's; the family's own results are kept as ``unpenalised_*``) whose
     notes record the weight. ``weight = 0`` returns ``fit`` itself.
     """
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     weight = float(weight)
     if not weight >= 0.0 or not np.isfinite(weight):
@@ -351,7 +351,8 @@ def refine_with_physics(fit: CompressorFit, m: CompressorMap, weight: float, dir
     n_pen = int(pressure_ratio_penalties(lambda s, q: family.pressure_ratio(params, scales, s, q), grid).shape[0])
     w = np.concatenate([mask, np.ones(n_pen + prior.shape[0])])
     res_flow = least_squares(_polish_flow_residual(family, direction), params["flow"], data, weights=w,
-                             transform=tr["flow"], max_steps=max_steps, covariance=False, **lsq_options)
+                             transform=tr["flow"], options=SolverOptions.from_keywords(
+                                 max_steps=max_steps, covariance=False, **lsq_options))
     new = {"flow": res_flow.params, "eff": params["eff"]}
     results = {"flow": res_flow}
     notes = list(fit.notes)
@@ -362,7 +363,8 @@ def refine_with_physics(fit: CompressorFit, m: CompressorMap, weight: float, dir
         n_pen_e = int(grid["speeds"].shape[0] * grid["frac"].shape[0])
         w_e = np.concatenate([mask, np.ones(n_pen_e + prior_e.shape[0])])
         res_eff = least_squares(_polish_eff_residual(family), params["eff"], data_e, weights=w_e,
-                                transform=tr["eff"], max_steps=max_steps, covariance=False, **lsq_options)
+                                transform=tr["eff"], options=SolverOptions.from_keywords(
+                                    max_steps=max_steps, covariance=False, **lsq_options))
         new["eff"] = res_eff.params
         results["efficiency"] = res_eff
     for k, r in fit.results.items():

@@ -208,7 +208,7 @@ class ZSLM(AbstractCompressorFamily):
 
     def fit_procedure(self, m: CompressorMap, direction: str = "I", *, max_steps: int = 400, **lsq_options) -> CompressorFit:
         """Least squares of the relative error of the direction's output, then the efficiency."""
-        from jturbo.fitting import least_squares
+        from jturbo.fitting import SolverOptions, least_squares
 
         direction = self.check_direction(direction)
         scales, nominal = scales_for(m)
@@ -228,7 +228,7 @@ class ZSLM(AbstractCompressorFamily):
         data["prior"] = jnp.asarray(centre)
         residual = _residual_i if direction == "I" else _residual_ii
         res = least_squares(residual, p0["flow"], data, weights=np.concatenate([point_mask(npt, size), w_prior]),
-                            transform=tr["flow"], max_steps=max_steps, **lsq_options)
+                            transform=tr["flow"], options=SolverOptions.from_keywords(max_steps=max_steps, **lsq_options))
         res = with_data_dof(res, npt, 1 if self.alpha == "constant" else 0)
         flow = jax.tree_util.tree_map(jnp.asarray, res.params)
         params = {"flow": flow, "eff": p0["eff"]}

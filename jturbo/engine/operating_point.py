@@ -48,6 +48,7 @@ from jturbo.engine.friction import ChenFlynn
 from jturbo.engine.newton import newton_root
 from jturbo.engine.open_cycle import open_cycle
 from jturbo.errors import JturboError
+from jturbo.padding import pad_to
 
 #: names of the unknowns and of the residuals, in order
 UNKNOWNS = ("turbo_rpm", "p_boost_Pa", "p_exhaust_Pa", "T_ivc_K", "residual_fraction")
@@ -232,7 +233,7 @@ class OperatingPointModel:
 
         def flat(v):
             v = np.broadcast_to(v, shape).reshape(n)
-            return jnp.asarray(np.concatenate([v, np.repeat(v[-1:], m - n)]))
+            return jnp.asarray(pad_to(v, m))
 
         sc = self.scalings() if scalings is None else scalings
         sc = tuple(type(s)(*(jnp.asarray(x, float) for x in s)) for s in sc)

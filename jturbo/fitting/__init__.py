@@ -12,12 +12,14 @@ from jturbo.fitting.covariance import delta_method
 from jturbo.fitting.kernel import cache_info, clear_cache
 from jturbo.fitting.multistart import MultistartSummary, multistart
 from jturbo.fitting.odr import odr
+from jturbo.fitting.options import SolverOptions
 from jturbo.fitting.problem import FitInputError
 from jturbo.fitting.result import FitResult
 from jturbo.fitting.transforms import Identity, Interval, Positive, Transform
 
 __all__ = [
     "least_squares",
+    "SolverOptions",
     "odr",
     "multistart",
     "fit_batch",

@@ -14,6 +14,7 @@ from typing import Any, Callable
 import numpy as np
 
 from jturbo.fitting.kernel import SolverSpec, Tolerances, as_array_tree, compiled, run
+from jturbo.fitting.options import SolverOptions, resolve_options
 from jturbo.fitting.problem import FitInputError, build_param_space
 from jturbo.fitting.result import FitResult
 
@@ -32,17 +33,11 @@ def least_squares(
     params0: Any,
     data: Any = None,
     *,
-    method: str = "lm",
     weights=None,
     transform=None,
     free=None,
-    max_steps: int = 200,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    gtol: float = 1e-10,
-    throw: bool = False,
-    covariance: bool | str = "auto",
-    solver_options: dict | None = None,
+    options: SolverOptions | None = None,
+    **deprecated,
 ) -> FitResult:
     """Fit ``params`` so that ``residual(params, data)`` is small in the least-squares sense.
 
@@ -52,37 +47,37 @@ def least_squares(
         params0: initial guess pytree (dict, NamedTuple, equinox Module ...) in physical units;
             non-numeric leaves are kept as they are.
         data: any pytree of arrays, passed through to ``residual``.
-        method: ``"lm"`` (Levenberg-Marquardt), ``"gauss_newton"``, ``"adam"``, ``"lbfgs"``.
         weights: optional 1-D array, one per residual: r_i -> w_i r_i (0 masks a residual).
         transform: a Transform for every leaf, or a pytree prefix of params0 of
             ``Identity()``/``Positive()``/``Interval(lo, hi)`` (None = Identity).
         free: pytree prefix of params0 of bools (leaf- or element-wise); False holds a value fixed.
-        max_steps, rtol, atol, gtol: see :mod:`jturbo.fitting.levenberg_marquardt` (tests) and
-            :mod:`jturbo.fitting.first_order`.
-        throw: raise :class:`jturbo.errors.FitError` if the fit did not converge (incl. nonfinite /
-            singular).
-        covariance: compute covariance/rank/conditioning (``"auto"``: for lm and gauss_newton).
-            For lm/gauss_newton a rank-deficient Jacobian at the optimum turns the result into
-            ``termination="singular"``, ``converged=False``.
-        solver_options: static options of the method, e.g. ``{"loop": "fixed", "budget": 40}`` or
-            ``{"linear_solver": "qr"}`` (lm), ``{"learning_rate": 1e-3}`` (adam),
-            ``{"memory_size": 20}`` (lbfgs).
+        options: :class:`jturbo.fitting.SolverOptions` (method, max_steps, rtol, atol, gtol, throw,
+            covariance, method_options; None: all defaults). ``throw``: raise
+            :class:`jturbo.errors.FitError` if the fit did not converge (incl. nonfinite / singular).
+            ``covariance``: compute covariance/rank/conditioning (``"auto"``: for lm and gauss_newton);
+            for lm/gauss_newton a rank-deficient Jacobian at the optimum turns the result into
+            ``termination="singular"``, ``converged=False``. ``method_options``: static options of the
+            method, e.g. ``{"loop": "fixed", "budget": 40}`` or ``{"linear_solver": "qr"}`` (lm),
+            ``{"learning_rate": 1e-3}`` (adam), ``{"memory_size": 20}`` (lbfgs).
+        **deprecated: the old keywords ``method``, ``max_steps``, ``rtol``, ``atol``, ``gtol``,
+            ``throw``, ``covariance``, ``solver_options`` (this release only; DeprecationWarning).
 
     Returns:
         :class:`FitResult` (``timings`` has ``compile_s`` (0 on a cache hit) and ``run_s``).
     """
+    opts = resolve_options(options, deprecated, "least_squares")
     space = build_param_space(params0, transform, free)
     p0 = space.flatten_np(params0)
     space.check_domain(p0)
     data = as_array_tree(data)
     w = prepare_weights(weights)
-    spec = SolverSpec.make(residual, space, method, w is not None, covariance, solver_options)
-    tols = Tolerances.make(rtol, atol, gtol, max_steps)
+    spec = SolverSpec.from_options(residual, space, opts, w is not None)
+    tols = Tolerances.of(opts)
     bounds = tuple(np.asarray(b, np.float64) for b in space.bounds)
     args = (p0, data, w, bounds, tols)
     exe, compile_s, hit = compiled(spec, args)
     raw, run_s = run(exe, args)
-    result = FitResult.from_raw(raw, space, method, {"compile_s": compile_s, "run_s": run_s, "cache_hit": hit})
-    if throw:
+    result = FitResult.from_raw(raw, space, opts.method, {"compile_s": compile_s, "run_s": run_s, "cache_hit": hit})
+    if opts.throw:
         result.raise_if_failed()
     return result

@@ -9,16 +9,17 @@ back to :meth:`BatchSolver.finish`.
 
 Loop strategy (measured in ``benchmarks/batch_fit.py``, numbers in docs/fitting.md). A vmapped
 ``lax.while_loop`` keeps all B lanes stepping (finished ones frozen by masks) until the slowest
-terminates; a fixed iteration budget with convergence masks (``solver_options={"loop": "fixed",
-"budget": K}``) runs exactly K steps and at best (K = the slowest lane's count, unknown in advance)
+terminates; a fixed iteration budget with convergence masks (``options=SolverOptions(method_options={"loop": "fixed",
+"budget": K})``) runs exactly K steps and at best (K = the slowest lane's count, unknown in advance)
 matches the while loop. Both waste the steps of finished lanes: on the benchmark the slowest lane
 needs 26 steps, the mean is 10.3. The default for Levenberg-Marquardt batches larger than
 ``queue_width`` (64) is therefore a *work queue*: W lanes step together and every finished lane is
 refilled at once with the next pending problem, which roughly halves the CPU time of the benchmark
-with bit-identical results. ``solver_options={"queue_width": 0}`` selects the plain vmapped while loop.
+with bit-identical results. ``method_options={"queue_width": 0}`` selects the plain vmapped while loop.
 
 Ragged datasets. Every distinct shape is a new compilation, so datasets with different numbers of
-points are padded to a few fixed bucket sizes (:func:`bucket_size`, :func:`pad_to_bucket`) by
+points are padded to a few fixed bucket sizes (:mod:`jturbo.padding`: :func:`bucket_size`,
+:func:`pad_to_bucket`) by
 repeating their last point (so the residual stays finite) and masked with zero weights; the number of
 residuals used for statistics (``n_residuals``, ``dof``) counts the nonzero weights only.
 :func:`fit_ragged` does all of this and returns one :class:`FitResult` per dataset, in order.
@@ -33,20 +34,11 @@ import numpy as np
 
 from jturbo.fitting.api import prepare_weights
 from jturbo.fitting.kernel import SolverSpec, Tolerances, as_array_tree, batch_kernel, compiled, run
+from jturbo.fitting.options import SolverOptions, resolve_options
+from jturbo.padding import DEFAULT_BUCKETS, bucket_size, leading_size
+from jturbo.padding import pad_tree as pad_to_bucket
 from jturbo.fitting.problem import FitInputError, _is_numeric_leaf, as_float_tree, build_param_space
 from jturbo.fitting.result import FitResult
-
-DEFAULT_BUCKETS = (16, 32, 64, 128, 256, 512, 1024, 2048, 4096)
-
-
-def _leading(tree, what) -> int:
-    sizes = {int(np.shape(x)[0]) for x in jax.tree_util.tree_leaves(tree) if np.ndim(x) >= 1}
-    scalars = [x for x in jax.tree_util.tree_leaves(tree) if np.ndim(x) == 0]
-    if scalars or len(sizes) != 1:
-        raise FitInputError(f"{what}: every leaf needs the same leading batch axis, got sizes {sorted(sizes)}"
-                            + (" and scalars" if scalars else ""))
-    return sizes.pop()
-
 
 class BatchSolver:
     """A compiled batched solve for one residual function and parameter structure.
@@ -56,7 +48,10 @@ class BatchSolver:
         params_template: one problem's params pytree (shapes/structure; values unused).
         data_in_axes: ``vmap`` axes of the data (0: batched; None: shared by every lane).
         has_weights / weights_in_axes: whether weights are given and batched (0) or shared (None).
-        method, transform, free, covariance, solver_options: as in ``least_squares``.
+        transform, free, options: as in ``least_squares`` (``options``: :class:`SolverOptions`; its
+            method, covariance and method_options define the compiled solve, its tolerances and
+            max_steps are the defaults of :meth:`prepare`). The old keywords ``method``,
+            ``covariance``, ``solver_options`` are deprecated (this release only).
     """
 
     def __init__(
@@ -64,17 +59,17 @@ class BatchSolver:
         residual: Callable,
         params_template: Any,
         *,
-        method: str = "lm",
         transform=None,
         free=None,
-        covariance: bool | str = "auto",
-        solver_options: dict | None = None,
+        options: SolverOptions | None = None,
         has_weights: bool = False,
         data_in_axes: Any = 0,
         weights_in_axes: Any = 0,
+        **deprecated,
     ):
+        self.options = resolve_options(options, deprecated, "BatchSolver")
         self.space = build_param_space(params_template, transform, free)
-        self.spec = SolverSpec.make(residual, self.space, method, has_weights, covariance, solver_options)
+        self.spec = SolverSpec.from_options(residual, self.space, self.options, has_weights)
         self.data_in_axes = data_in_axes
         self.weights_in_axes = weights_in_axes if has_weights else None
         self.in_axes = (0, data_in_axes, self.weights_in_axes, None, None)
@@ -89,7 +84,7 @@ class BatchSolver:
         num = [x for x in jax.tree_util.tree_leaves(params0_batched) if _is_numeric_leaf(x)]
         if not num:
             raise FitInputError("params0_batched has no numeric leaves")
-        B = _leading(num, "params0_batched")
+        B = leading_size(num, "params0_batched")
         flat = [np.reshape(np.asarray(x, np.float64), (B, -1)) for x in num]
         p0 = np.concatenate(flat, axis=1)
         if p0.shape[1] != self.space.n_total:
@@ -98,14 +93,17 @@ class BatchSolver:
             )
         return p0
 
-    def prepare(self, params0_batched, data, weights=None, *, rtol=1e-10, atol=1e-12, gtol=1e-10, max_steps=200):
-        """The argument tuple of :meth:`kernel` (validated)."""
+    def prepare(self, params0_batched, data, weights=None, options: SolverOptions | None = None):
+        """The argument tuple of :meth:`kernel` (validated); the tolerances and max_steps of ``options``
+        (None: those the solver was built with; its static fields are not used here)."""
+        opts = self.options if options is None else options.with_defaults(**{
+            k: getattr(self.options, k) for k in ("max_steps", "rtol", "atol", "gtol")})
         p0 = self.flatten_params(params0_batched)
         self.space.check_domain(np.asarray(p0), "params0_batched")
         B = p0.shape[0]
         data = as_array_tree(data)
         if self.data_in_axes == 0:
-            nd = _leading(data, "data_batched")
+            nd = leading_size(data, "data_batched")
             if nd != B:
                 raise FitInputError(f"data_batched has batch size {nd}, params0_batched {B}")
         w = prepare_weights(weights)
@@ -114,7 +112,7 @@ class BatchSolver:
         if w is not None and self.weights_in_axes == 0 and w.shape[0] != B:
             raise FitInputError(f"weights have batch size {w.shape[0]}, params0_batched {B}")
         bounds = tuple(np.asarray(b, np.float64) for b in self.space.bounds)
-        return (p0, data, w, bounds, Tolerances.make(rtol, atol, gtol, max_steps))
+        return (p0, data, w, bounds, Tolerances.of(opts))
 
     def compiled(self, args):
         """(executable, compile_s, cache_hit) for these argument shapes (cached)."""
@@ -124,8 +122,8 @@ class BatchSolver:
         """Batched :class:`FitResult` from the kernel's (numpy) output."""
         return FitResult.from_raw(raw, self.space, self.spec.method, timings, extra)
 
-    def __call__(self, params0_batched, data, weights=None, **tols) -> FitResult:
-        args = self.prepare(params0_batched, data, weights, **tols)
+    def __call__(self, params0_batched, data, weights=None, options: SolverOptions | None = None) -> FitResult:
+        args = self.prepare(params0_batched, data, weights, options)
         exe, compile_s, hit = self.compiled(args)
         raw, run_s = run(exe, args)
         B = args[0].shape[0]
@@ -139,23 +137,19 @@ def fit_batch(
     *,
     weights=None,
     data_in_axes: Any = 0,
-    method: str = "lm",
     transform=None,
     free=None,
-    max_steps: int = 200,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    gtol: float = 1e-10,
-    throw: bool = False,
-    covariance: bool | str = "auto",
-    solver_options: dict | None = None,
+    options: SolverOptions | None = None,
+    **deprecated,
 ) -> FitResult:
     """Fit B problems in one jit-compiled vmapped solve; returns a batched FitResult (``result[i]``).
 
     ``params0_batched``: params pytree whose numeric leaves have a leading axis B. ``data_batched``:
     data pytree with leading axis B (or shared: ``data_in_axes=None``). ``weights``: (B, m) or, shared,
-    (m,). Other arguments as in :func:`jturbo.fitting.least_squares`.
+    (m,). Other arguments as in :func:`jturbo.fitting.least_squares` (``options``: :class:`SolverOptions`;
+    the old solver keywords are deprecated, this release only).
     """
+    opts = resolve_options(options, deprecated, "fit_batch")
     num = [x for x in jax.tree_util.tree_leaves(params0_batched) if _is_numeric_leaf(x)]
     if not num or any(np.ndim(x) == 0 for x in num):
         raise FitInputError("params0_batched: every numeric leaf needs a leading batch axis")
@@ -163,45 +157,16 @@ def fit_batch(
         lambda x: np.asarray(x, np.float64)[0] if _is_numeric_leaf(x) else x, params0_batched)
     w_axes = None if weights is None or np.ndim(weights) == 1 else 0
     solver = BatchSolver(
-        residual, template, method=method, transform=transform, free=free, covariance=covariance,
-        solver_options=solver_options, has_weights=weights is not None, data_in_axes=data_in_axes,
-        weights_in_axes=w_axes,
+        residual, template, transform=transform, free=free, options=opts, has_weights=weights is not None,
+        data_in_axes=data_in_axes, weights_in_axes=w_axes,
     )
-    result = solver(params0_batched, data_batched, weights, rtol=rtol, atol=atol, gtol=gtol, max_steps=max_steps)
-    if throw:
+    result = solver(params0_batched, data_batched, weights)
+    if opts.throw:
         result.raise_if_failed()
     return result
 
 
 # ----------------------------------------------------------------------------- ragged data
-
-
-def bucket_size(n: int, buckets: Sequence[int] = DEFAULT_BUCKETS) -> int:
-    """Smallest bucket >= n."""
-    for b in sorted(buckets):
-        if b >= n:
-            return int(b)
-    raise FitInputError(f"{n} points exceed the largest bucket {max(buckets)}; pass larger buckets")
-
-
-def pad_to_bucket(dataset, size: int):
-    """Pad every leaf of ``dataset`` (leading axis = points) to ``size`` by repeating the last point.
-
-    Returns (padded dataset, mask) with mask[i] = 1 for real points, 0 for padding.
-    """
-    n = _leading(dataset, "dataset")
-    if n > size:
-        raise FitInputError(f"dataset has {n} points, more than the bucket size {size}")
-    if n == 0:
-        raise FitInputError("dataset has no points")
-
-    def pad(x):
-        x = np.asarray(x)
-        return np.concatenate([x, np.repeat(x[-1:], size - n, axis=0)], axis=0)
-
-    mask = np.zeros(size)
-    mask[:n] = 1.0
-    return jax.tree_util.tree_map(pad, dataset), mask
 
 
 def fit_ragged(
@@ -227,7 +192,7 @@ def fit_ragged(
         raise FitInputError("fit_ragged builds the masks itself; put per-point weights into the residual")
     n_sets = len(datasets)
     p0_list = list(params0) if isinstance(params0, (list, tuple)) and len(params0) == n_sets and n_sets > 1 else [params0] * n_sets
-    sizes = [_leading(d, f"datasets[{i}]") for i, d in enumerate(datasets)]
+    sizes = [leading_size(d, f"datasets[{i}]") for i, d in enumerate(datasets)]
     groups: dict[int, list[int]] = {}
     for i, n in enumerate(sizes):
         groups.setdefault(bucket_size(n, buckets), []).append(i)

@@ -141,14 +141,14 @@ def fit_batch_dask(
     import cloudpickle  # a dependency of distributed
 
     check_importable(residual, by_value_main=True)
-    solver_kw, tol_kw, throw = split_kwargs(lsq_kwargs)
+    solver_kw, opts = split_kwargs(lsq_kwargs, "fit_batch_dask")
     t0 = time.perf_counter()
     solver = make_solver(residual, params0_batched, weights=weights, data_in_axes=data_in_axes, **solver_kw)
-    args = solver.prepare(params0_batched, data_batched, weights, **tol_kw)
+    args = solver.prepare(params0_batched, data_batched, weights)
     cl, owned = connect(client)
     try:
         n_workers = n_dask_workers(cl)
-        jobs = make_jobs(None, args, solver, n_shards or n_workers, solver_kw, tol_kw, params0_batched, cache_dir)
+        jobs = make_jobs(None, args, solver, n_shards or n_workers, solver_kw, params0_batched, cache_dir)
         payload = cloudpickle.dumps(residual)
         for job in jobs:
             job["residual_bytes"] = payload
@@ -170,7 +170,7 @@ def fit_batch_dask(
     }
     timings["compile_s"] = timings["compile_first_s"] + max(o["compile_s"] for o in outs)
     result = assemble(solver, outs, timings)
-    if throw:
+    if opts.throw:
         result.raise_if_failed()
     return result
 

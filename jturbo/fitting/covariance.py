@@ -90,7 +90,7 @@ def delta_method(fn: Callable, result) -> np.ndarray:
     if result.covariance is None:
         raise FitError(f"no covariance available for this fit ({result.termination}): {result.message}")
     space = result._space
-    key = (_hashable(fn), space.key)
+    key = (cache_key_of(fn), space.key)
     std_fn = _DELTA_CACHE.get(key)
     if std_fn is None:
         free = np.asarray(space.free_idx, int)
@@ -112,7 +112,9 @@ def delta_method(fn: Callable, result) -> np.ndarray:
 _DELTA_CACHE: dict = {}
 
 
-def _hashable(obj):
+def cache_key_of(obj):
+    """``obj`` itself when it is hashable, else ``("id", id(obj))``: a key of the compile caches (a function
+    is keyed by identity: define it once, at module level)."""
     try:
         hash(obj)
         return obj

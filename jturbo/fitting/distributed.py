@@ -45,8 +45,8 @@ def fit_batch_distributed(
         pool: "processes" only: an open :class:`jturbo.fitting.pool.FitPool` to reuse.
         devices: "sharded" only: explicit device list (overrides ``n_workers``).
         cache_dir: "processes"/"dask": JAX persistent compilation cache directory of the workers.
-        lsq_kwargs: ``weights``, ``data_in_axes``, ``method``, ``transform``, ``free``,
-            ``covariance``, ``solver_options``, ``max_steps``, ``rtol``, ``atol``, ``gtol``, ``throw``.
+        lsq_kwargs: ``weights``, ``data_in_axes``, ``transform``, ``free``, ``options``
+            (:class:`jturbo.fitting.SolverOptions`; the old solver keywords are deprecated).
 
     Returns:
         Batched :class:`FitResult`; ``timings["backend"]`` names the backend.

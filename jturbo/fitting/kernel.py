@@ -22,7 +22,7 @@ import numpy as np
 from jax import lax
 
 from jturbo.fitting import termination as T
-from jturbo.fitting.covariance import covariance_from_jacobian
+from jturbo.fitting.covariance import cache_key_of, covariance_from_jacobian
 from jturbo.fitting.first_order import FirstOrderOptions, adam_solve, lbfgs_solve
 from jturbo.fitting.gauss_newton import GNOptions, gn_solve
 from jturbo.fitting.levenberg_marquardt import (
@@ -66,13 +66,10 @@ class Tolerances(NamedTuple):
         f = lambda v: np.asarray(v, np.float64)  # noqa: E731
         return Tolerances(f(rtol), f(atol), f(gtol), np.asarray(int(max_steps), np.int32))
 
-
-def _hashable(obj):
-    try:
-        hash(obj)
-        return obj
-    except TypeError:
-        return ("id", id(obj))
+    @staticmethod
+    def of(options) -> "Tolerances":
+        """The dynamic part of resolved :class:`jturbo.fitting.SolverOptions`."""
+        return Tolerances.make(options.rtol, options.atol, options.gtol, options.max_steps)
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,9 +98,15 @@ class SolverSpec:
             covariance = method in LEAST_SQUARES_METHODS
         return SolverSpec(residual, space, method, bool(has_weights), bool(covariance), tuple(sorted(defaults.items())))
 
+    @staticmethod
+    def from_options(residual, space, options, has_weights) -> "SolverSpec":
+        """The spec of resolved :class:`jturbo.fitting.SolverOptions` (its static part)."""
+        return SolverSpec.make(residual, space, options.method, has_weights, options.covariance,
+                               options.method_options_dict)
+
     @property
     def key(self):
-        return (_hashable(self.residual), self.space.key, self.method, self.has_weights, self.covariance, self.options)
+        return (cache_key_of(self.residual), self.space.key, self.method, self.has_weights, self.covariance, self.options)
 
     def option(self, name):
         return dict(self.options)[name]

@@ -23,6 +23,7 @@ import numpy as np
 
 from jturbo.errors import FitError
 from jturbo.fitting.batch import BatchSolver
+from jturbo.fitting.options import SolverOptions, resolve_options
 from jturbo.fitting.problem import FitInputError, _is_numeric_leaf, as_float_tree, broadcast_to_leaves
 from jturbo.fitting.result import FitResult, _jsonable, unflatten_numpy
 
@@ -123,21 +124,19 @@ def multistart(
     bounds: tuple | None = None,
     success_rtol: float = 1e-6,
     weights=None,
-    method: str = "lm",
     transform=None,
     free=None,
-    max_steps: int = 200,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    gtol: float = 1e-10,
-    throw: bool = False,
-    covariance: bool | str = "auto",
-    solver_options: dict | None = None,
+    options: SolverOptions | None = None,
+    **deprecated,
 ) -> tuple[FitResult, MultistartSummary]:
-    """Solve from ``n_starts`` deterministic starts in one vmapped batch; return (best, summary)."""
+    """Solve from ``n_starts`` deterministic starts in one vmapped batch; return (best, summary).
+
+    ``options``: :class:`jturbo.fitting.SolverOptions` (the old solver keywords are deprecated, this
+    release only); ``throw`` raises when no start converged."""
+    opts = resolve_options(options, deprecated, "multistart")
     solver = BatchSolver(
-        residual, params0, method=method, transform=transform, free=free, covariance=covariance,
-        solver_options=solver_options, has_weights=weights is not None, data_in_axes=None, weights_in_axes=None,
+        residual, params0, transform=transform, free=free, options=opts, has_weights=weights is not None,
+        data_in_axes=None, weights_in_axes=None,
     )
     space = solver.space
     p0 = space.flatten_np(params0)
@@ -149,7 +148,7 @@ def multistart(
         b = (_leafwise(bounds[0], params0, "bounds[0]"), _leafwise(bounds[1], params0, "bounds[1]"))
     P = make_starts(space, p0, int(n_starts), int(seed), float(scale), b)
     starts = unflatten_numpy(space, P)
-    batch = solver(starts, data, weights, rtol=rtol, atol=atol, gtol=gtol, max_steps=max_steps)
+    batch = solver(starts, data, weights)
     costs = np.asarray(batch.cost, float)
     conv = np.asarray(batch.converged, bool)
     finite = np.isfinite(costs)
@@ -166,6 +165,6 @@ def multistart(
     )
     best = batch[best_index]
     best.extra["multistart"] = {"best_index": best_index, "n_starts": int(n_starts), "success_fraction": summary.success_fraction}
-    if throw and not best.converged:
+    if opts.throw and not best.converged:
         raise FitError(f"multistart: no start converged; best #{best_index}: {best.termination}: {best.message}")
     return best, summary

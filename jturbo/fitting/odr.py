@@ -34,6 +34,7 @@ from jturbo.fitting import termination as T
 from jturbo.fitting.api import prepare_weights
 from jturbo.fitting.covariance import covariance_from_jacobian
 from jturbo.fitting.kernel import SolverSpec, Tolerances, as_array_tree, compiled, run
+from jturbo.fitting.options import SolverOptions, resolve_options
 from jturbo.fitting.levenberg_marquardt import LMOptions, cholesky_solve_damped, is_converged, lm_core
 from jturbo.fitting.problem import FitInputError, build_param_space
 from jturbo.fitting.result import FitResult
@@ -212,12 +213,8 @@ def odr(
     weights=None,
     transform=None,
     free=None,
-    max_steps: int = 200,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    gtol: float = 1e-10,
-    throw: bool = False,
-    solver_options: dict | None = None,
+    options: SolverOptions | None = None,
+    **deprecated,
 ) -> FitResult:
     """Orthogonal distance regression of y ~ model(params, x) with errors in x and y.
 
@@ -230,12 +227,21 @@ def odr(
         sy: scale of the output errors: scalar or (n,). Only the ratio sx/sy matters for beta; the
             covariance is scaled by the fitted s^2.
         weights: optional (n,) per-point weights on the y-residual (0 masks a point).
+        options: :class:`jturbo.fitting.SolverOptions`; ODR always runs Levenberg-Marquardt with the
+            covariance (``method`` other than ``"lm"`` or ``covariance=False`` raise). The old keywords
+            ``max_steps``, ``rtol``, ``atol``, ``gtol``, ``throw``, ``solver_options`` are deprecated
+            (this release only).
 
     Returns:
         FitResult; ``extra["x_fit"]`` holds the fitted true inputs x + delta (shape of ``x``),
         ``extra["y_fit"]`` the model at them, ``extra["delta"]`` the corrections. ``residuals`` is
         [w (f - y)/sy  (n), delta/sx (n*d)].
     """
+    opts = resolve_options(options, deprecated, "odr")
+    if opts.method != "lm":
+        raise FitInputError(f"odr: runs Levenberg-Marquardt only (method 'lm'), got method {opts.method!r}")
+    if opts.covariance is False:
+        raise FitInputError("odr: always computes the covariance; covariance=False is not supported")
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     if x.ndim not in (1, 2) or x.shape[0] != y.shape[0] or y.ndim != 1:
@@ -259,11 +265,10 @@ def odr(
     space = build_param_space(params0, transform, free)
     p0 = space.flatten_np(params0)
     space.check_domain(p0)
-    opts = dict(solver_options or {})
-    spec = SolverSpec.make(model, space, "lm", False, True, opts)
+    spec = SolverSpec.make(model, space, "lm", False, True, opts.method_options_dict)
     spec = SolverSpec(spec.residual, spec.space, spec.method, False, True, spec.options + (("odr_scalar_x", scalar_x),))
     data = as_array_tree(OdrData(x2, y, sx2, sy2, w))
-    tols = Tolerances.make(rtol, atol, gtol, max_steps)
+    tols = Tolerances.of(opts)
     bounds = tuple(np.asarray(b, np.float64) for b in space.bounds)
     args = (p0, data, None, bounds, tols)
     exe, compile_s, hit = compiled(spec, args, fn=lambda *a: _odr_kernel(spec, *a), kind="odr")
@@ -273,6 +278,6 @@ def odr(
     x_fit = x_fit[:, 0] if scalar_x else x_fit
     extra = {"x_fit": x_fit, "y_fit": y_fit, "delta": x_fit - x}
     result = FitResult.from_raw(raw, space, "odr", {"compile_s": compile_s, "run_s": run_s, "cache_hit": hit}, extra)
-    if throw:
+    if opts.throw:
         result.raise_if_failed()
     return result

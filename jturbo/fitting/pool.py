@@ -1,9 +1,10 @@
 """Scale-out layer (b): a batch of fits spread over processes on one host (a *spawn* process pool).
 
-Each worker of a :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start method is
-one fresh Python/JAX process (no forked JAX runtime state, the only safe way to run JAX in
-children). Its initializer (:func:`jturbo.fitting.shards.configure_worker`) imports jturbo (float64)
-and enables JAX's persistent compilation cache in a directory shared by all workers. The batch is cut
+The pool is jturbo's one process pool (:func:`jturbo.processes.spawn_executor`, shared with the lab):
+each worker is one fresh Python/JAX process (no forked JAX runtime state, the only safe way to run JAX
+in children) that ignores SIGINT, exits when this process dies and enables JAX's persistent
+compilation cache in a directory shared by all workers; its own initializer
+(:func:`jturbo.fitting.shards.configure_worker`) imports jturbo (float64) and counts cache events. The batch is cut
 into equal shards (the last padded with copies of the last problem), so every worker needs the same
 compiled solve; with ``compile_first=True`` (default) one worker compiles it and writes it to the
 cache before the shards are sent out, and the other workers load it from disk instead of
@@ -22,7 +23,6 @@ independent, so the merged result equals the single-process ``fit_batch`` result
 
 from __future__ import annotations
 
-import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -30,6 +30,7 @@ from typing import Any, Callable
 
 from jturbo.fitting.problem import FitInputError
 from jturbo.fitting.result import FitResult
+from jturbo.processes import spawn_executor
 from jturbo.fitting.shards import (
     ShardError,
     assemble,
@@ -73,12 +74,9 @@ class FitPool:
         self.min_compile_time_s = float(min_compile_time_s)
         self.compile_first = bool(compile_first)
         self._compiled: set = set()
-        self._executor: ProcessPoolExecutor | None = ProcessPoolExecutor(
-            max_workers=self.n_workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=configure_worker,
-            initargs=(self.cache_dir, self.min_compile_time_s),
-        )
+        self._executor: ProcessPoolExecutor | None = spawn_executor(
+            self.n_workers, cache_dir=self.cache_dir, initializer=configure_worker,
+            initargs=(self.cache_dir, self.min_compile_time_s))
         self.startup_s: float | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -145,11 +143,11 @@ class FitPool:
         ``n_workers``, ``n_shards``, ``compile_first_s``, ``wall_s`` and ``shards`` (per shard: pid,
         n, compile_s, run_s, task_s, persistent_cache = "memory" | "hit" | "miss" | "off")."""
         check_importable(residual)
-        solver_kw, tol_kw, throw = split_kwargs(lsq_kwargs)
+        solver_kw, opts = split_kwargs(lsq_kwargs, "FitPool.fit_batch")
         t0 = time.perf_counter()
         solver = make_solver(residual, params0_batched, weights=weights, data_in_axes=data_in_axes, **solver_kw)
-        args = solver.prepare(params0_batched, data_batched, weights, **tol_kw)
-        jobs = make_jobs(residual, args, solver, n_shards or self.n_workers, solver_kw, tol_kw, params0_batched,
+        args = solver.prepare(params0_batched, data_batched, weights)
+        jobs = make_jobs(residual, args, solver, n_shards or self.n_workers, solver_kw, params0_batched,
                          self.cache_dir, self.min_compile_time_s)
         key = job_shape_key(solver, jobs[0])
         first = None
@@ -170,7 +168,7 @@ class FitPool:
         }
         timings["compile_s"] = timings["compile_first_s"] + max(o["compile_s"] for o in outs)
         result = assemble(solver, outs, timings)
-        if throw:
+        if opts.throw:
             result.raise_if_failed()
         return result
 

@@ -237,8 +237,8 @@ class ShardedBatchSolver:
         _remember(key, exe)
         return exe, dt, False
 
-    def __call__(self, params0_batched, data, weights=None, **tols) -> FitResult:
-        args = self.solver.prepare(params0_batched, data, weights, **tols)
+    def __call__(self, params0_batched, data, weights=None, options=None) -> FitResult:
+        args = self.solver.prepare(params0_batched, data, weights, options)
         B = int(args[0].shape[0])
         size = -(-B // self.n_devices) * self.n_devices
         t0 = time.perf_counter()
@@ -285,14 +285,13 @@ def fit_batch_sharded(
 
     ``devices``: None (all local devices), an int n (the first n) or a list of devices.
     ``partitioner``: ``"shard_map"`` (default) or ``"jit"`` (sharded ``jax.jit``; module docstring).
-    ``lsq_kwargs``: as for ``fit_batch`` (method, transform, free, covariance, solver_options,
-    max_steps, rtol, atol, gtol, throw). ``timings`` gain ``n_devices`` and ``padded_batch``.
+    ``lsq_kwargs``: as for ``fit_batch`` (transform, free, options). ``timings`` gain ``n_devices`` and ``padded_batch``.
     """
-    solver_kw, tol_kw, throw = split_kwargs(lsq_kwargs)
+    solver_kw, opts = split_kwargs(lsq_kwargs, "fit_batch_sharded")
     solver = make_solver(residual, params0_batched, weights=weights, data_in_axes=data_in_axes, **solver_kw)
     sharded = ShardedBatchSolver(solver, local_mesh(devices), partitioner)
-    result = sharded(params0_batched, data_batched, weights, **tol_kw)
-    if throw:
+    result = sharded(params0_batched, data_batched, weights)
+    if opts.throw:
         result.raise_if_failed()
     return result
 

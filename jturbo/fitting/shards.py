@@ -34,6 +34,8 @@ from jturbo import _config  # noqa: F401  (float64 on, also in a worker that imp
 from jturbo.errors import JturboError
 from jturbo.fitting.batch import BatchSolver
 from jturbo.fitting.kernel import _shape_key, run
+from jturbo.fitting.options import LEGACY_KEYWORDS, SolverOptions, resolve_options
+from jturbo.padding import pad_to
 from jturbo.fitting.problem import FitInputError, _is_numeric_leaf
 from jturbo.runtime import cache_location, enable_cache
 
@@ -46,24 +48,26 @@ class ShardError(JturboError, RuntimeError):
     """A shard of a distributed batch fit failed in its worker (the message names the shard)."""
 
 
-#: keyword arguments of ``fit_batch`` that define the compiled solver (static)
-SOLVER_KWARGS = ("method", "transform", "free", "covariance", "solver_options")
-#: keyword arguments of ``fit_batch`` that are dynamic solver controls
-TOL_KWARGS = ("rtol", "atol", "gtol", "max_steps")
+#: keyword arguments of ``fit_batch`` that define the problem (the parameter space)
+PROBLEM_KWARGS = ("transform", "free")
 
 
-def split_kwargs(lsq_kwargs: dict) -> tuple[dict, dict, bool]:
-    """(solver kwargs, tolerance kwargs, throw) from ``fit_batch``-style keyword arguments."""
+def split_kwargs(lsq_kwargs: dict, where: str = "fit_batch") -> tuple[dict, SolverOptions]:
+    """``(solver kwargs, options)`` from ``fit_batch``-style keyword arguments: the keywords of
+    :func:`make_solver` (``transform``, ``free``, ``options``) and the resolved
+    :class:`jturbo.fitting.SolverOptions` (from ``options=``, or from the deprecated solver keywords:
+    DeprecationWarning)."""
     kw = dict(lsq_kwargs)
-    throw = bool(kw.pop("throw", False))
-    solver_kw = {k: kw.pop(k) for k in SOLVER_KWARGS if k in kw}
-    tol_kw = {k: kw.pop(k) for k in TOL_KWARGS if k in kw}
+    options = kw.pop("options", None)
+    problem = {k: kw.pop(k) for k in PROBLEM_KWARGS if k in kw}
+    legacy = {k: kw.pop(k) for k in LEGACY_KEYWORDS if k in kw}
     if kw:
         raise FitInputError(
             f"unknown keyword argument(s) {sorted(kw)} for a batch fit; known: "
-            f"{sorted(SOLVER_KWARGS + TOL_KWARGS + ('throw', 'weights', 'data_in_axes'))}"
+            f"{sorted(PROBLEM_KWARGS + ('options', 'weights', 'data_in_axes'))}"
         )
-    return solver_kw, tol_kw, throw
+    opts = resolve_options(options, legacy, where, stacklevel=4)
+    return dict(problem, options=opts), opts
 
 
 def float_numpy(tree):
@@ -111,14 +115,7 @@ def _map_batched(fn, tree, in_axes):
 def pad_args(args: tuple, in_axes: tuple, size: int) -> tuple:
     """Kernel arguments with the batch axis padded to ``size`` by repeating the last problem."""
 
-    def pad(x):
-        x = np.asarray(x)
-        n = x.shape[0]
-        if n == size:
-            return x
-        return np.concatenate([x, np.repeat(x[-1:], size - n, axis=0)], axis=0)
-
-    return tuple(_map_batched(pad, a, ax) for a, ax in zip(args, in_axes))
+    return tuple(_map_batched(lambda x: pad_to(x, size), a, ax) for a, ax in zip(args, in_axes))
 
 
 def slice_args(args: tuple, in_axes: tuple, start: int, stop: int) -> tuple:
@@ -285,7 +282,7 @@ def job_residual(job: dict) -> Callable:
 def solve_shard(job: dict) -> dict:
     """Run one shard in this process (the task of a pool worker or a Dask worker).
 
-    ``job``: residual, params0 (batched numpy tree), data, weights, data_in_axes, solver_kw, tol_kw,
+    ``job``: residual, params0 (batched numpy tree), data, weights, data_in_axes, solver_kw,
     n_real (lanes to keep), compile_only, cache_dir. Returns raw kernel output (first n_real lanes),
     timings and the worker's persistent-cache verdict: ``"memory"`` (already compiled in this
     process), ``"hit"`` (loaded from the disk cache), ``"miss"`` (compiled and written) or ``"off"``.
@@ -295,7 +292,7 @@ def solve_shard(job: dict) -> dict:
     solver = make_solver(
         job_residual(job), job["params0"], weights=job["weights"], data_in_axes=job["data_in_axes"], **job["solver_kw"]
     )
-    args = solver.prepare(job["params0"], job["data"], job["weights"], **job["tol_kw"])
+    args = solver.prepare(job["params0"], job["data"], job["weights"])
     before = dict(_WORKER["events"])
     exe, compile_s, in_memory = solver.compiled(args)
     after = _WORKER["events"]
@@ -317,8 +314,7 @@ def solve_shard(job: dict) -> dict:
     return out
 
 
-def make_jobs(residual, args: tuple, solver: BatchSolver, n_shards: int, solver_kw: dict, tol_kw: dict,
-              params0_batched, cache_dir, min_compile_time_s: float = 0.0) -> list[dict]:
+def make_jobs(residual, args: tuple, solver: BatchSolver, n_shards: int, solver_kw: dict, params0_batched, cache_dir, min_compile_time_s: float = 0.0) -> list[dict]:
     """One job per shard (equal sizes, last shard padded with copies of the last problem)."""
     p0, data, w = args[0], args[1], args[2]
     B = int(np.shape(p0)[0])
@@ -335,7 +331,7 @@ def make_jobs(residual, args: tuple, solver: BatchSolver, n_shards: int, solver_
             wj = w_np if solver.weights_in_axes is None else pad_args((w_np[start:stop],), (0,), size)[0]
         jobs.append({
             "residual": residual, "params0": pj, "data": dj, "weights": wj, "data_in_axes": solver.data_in_axes,
-            "solver_kw": solver_kw, "tol_kw": tol_kw, "n_real": stop - start, "compile_only": False,
+            "solver_kw": solver_kw, "n_real": stop - start, "compile_only": False,
             "cache_dir": cache_dir, "min_compile_time_s": min_compile_time_s, "shard": (start, stop),
         })
     return jobs
@@ -345,8 +341,7 @@ def _slice_pad_params(p0_np, start, stop, size):
     def f(x):
         if not _is_numeric_leaf(x):
             return x
-        x = np.asarray(x)[start:stop]
-        return x if x.shape[0] == size else np.concatenate([x, np.repeat(x[-1:], size - x.shape[0], axis=0)], axis=0)
+        return pad_to(np.asarray(x)[start:stop], size)
 
     return jax.tree_util.tree_map(f, p0_np)
 

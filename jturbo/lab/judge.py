@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from jturbo.maps import AbstractMap, CompressorMap, TurbineMap
+from jturbo.padding import bucket_size
 
 OUTPUTS = ("pressure_ratio", "mass_flow", "orthogonal_distance", "efficiency")
 #: what each output's numbers are
@@ -92,10 +93,7 @@ PAD_SIZES = (256, 4096, 32768)
 
 
 def _pad_size(n: int) -> int:
-    for size in PAD_SIZES:
-        if n <= size:
-            return size
-    return int(np.ceil(n / PAD_SIZES[-1]) * PAD_SIZES[-1])
+    return bucket_size(n, PAD_SIZES, beyond="multiple")
 
 
 def predict(fit, method: str, *arrays) -> np.ndarray:

@@ -24,11 +24,12 @@ A unit of work is one family, or a family that fits other compared families insi
 workers for :func:`compare_parallel` (registry families are passed by name); :func:`compare_shared`
 fits them in this process.
 
-Process hygiene: every worker ignores SIGINT (Ctrl-C reaches the whole process group; the parent
-handles it), watches its parent and exits at once when the parent is gone (even after SIGKILL), and uses
-a thread lock for tqdm (no named semaphore to leak). :func:`stop_executor` with ``kill=True`` (an error
-or a signal on the way out) terminates the workers and waits until they are gone. ``--workers`` is
-capped by :func:`cap_workers` (usable cores, available memory).
+Process hygiene is the one process pool's (:mod:`jturbo.processes`, shared with the fitting's
+``FitPool``): every worker ignores SIGINT, watches its parent and exits at once when the parent is gone,
+loads the parent's compilation cache; :func:`jturbo.processes.stop_executor` with ``kill=True`` terminates
+the workers and waits until they are gone; ``--workers`` is capped by :func:`jturbo.processes.cap_workers`
+(usable cores, available memory). The lab adds a thread lock for tqdm (no named semaphore to leak) and
+matplotlib's Agg backend (:func:`_lab_worker_setup`).
 """
 
 from __future__ import annotations
@@ -42,149 +43,34 @@ from pathlib import Path
 import pandas as pd
 
 from jturbo.lab.comparison import Comparison, compare_in_process, resolve_families
-from jturbo.resources import available_memory_bytes
+from jturbo.processes import (  # noqa: F401 (the pool's helpers, re-exported for the cli and the tests)
+    WORKER_MEMORY_BYTES,
+    cap_workers,
+    spawn_executor,
+    stop_executor,
+    usable_cores,
+)
 
 
-def _init_worker(cache_dir: str | None, parent_pid: int | None = None):
-    import atexit
-    import signal
-
-    # Ctrl-C reaches the whole process group: the parent handles it and stops the workers
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if parent_pid is not None:
-        _watch_parent(parent_pid)
-    # tqdm's default lock is a multiprocessing RLock, in a spawned worker a named semaphore registered with
-    # the resource tracker: a worker stopped mid-task (SIGTERM from its parent) would leave it behind and
-    # the tracker warn about a "leaked semaphore" after everything exited. A thread lock is all it needs.
+def _lab_worker_setup():
+    """The lab's part of a worker's set-up (after :func:`jturbo.processes.init_worker`): tqdm's default
+    lock is a multiprocessing RLock, in a spawned worker a named semaphore registered with the resource
+    tracker: a worker stopped mid-task (SIGTERM from its parent) would leave it behind and the tracker warn
+    about a "leaked semaphore" after everything exited; a thread lock is all it needs. Figures draw with
+    the Agg backend."""
     from tqdm import tqdm
 
     tqdm.set_lock(threading.RLock())
     import matplotlib
 
     matplotlib.use("Agg")
-    if cache_dir:
-        from jturbo.runtime import enable_cache
-
-        enable_cache(cache_dir)
-    import jax  # noqa: F401  (its exit handlers are registered before ours, so ours runs first)
-
-    atexit.register(_exit_now)
-
-
-#: seconds between two looks of a worker at its parent process
-PARENT_POLL_S = 0.25
-
-
-def _watch_parent(parent_pid: int) -> threading.Thread:
-    """A daemon thread that ends this worker at once when its parent process is gone (killed, even by
-    SIGKILL): otherwise a worker blocked on the pool's pipe would wait forever (it holds the pipe's write
-    end itself, so it never sees end-of-file), holding its memory and the inherited stdout open."""
-    import os
-
-    def watch():
-        import time
-
-        while True:
-            if os.getppid() != parent_pid:
-                os._exit(1)
-            time.sleep(PARENT_POLL_S)
-
-    t = threading.Thread(target=watch, name="jturbo-parent-watch", daemon=True)
-    t.start()
-    return t
-
-
-def _exit_now():
-    """A worker's last act: exit without the interpreter's teardown (with JAX loaded it takes ~0.6 s,
-    which the parent waits for). Safe here: results went back through the pool's pipe synchronously,
-    the worker writes files only atomically inside its tasks, and stdout/stderr are flushed."""
-    import os
-    import sys
-
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except Exception:  # noqa: BLE001 - a closed stream has nothing to flush
-            pass
-    os._exit(0)
-
-
-def current_cache_dir() -> str | None:
-    """The persistent compilation cache folder of this process (None when off)."""
-    import jax
-
-    try:
-        return jax.config.jax_compilation_cache_dir or None
-    except AttributeError:
-        return None
 
 
 def make_executor(workers: int) -> ProcessPoolExecutor:
-    """A pool of ``workers`` spawned processes sharing this process' compilation cache. Each worker
-    ignores SIGINT (the parent handles it) and exits by itself when this process dies."""
-    import multiprocessing as mp
-    import os
-
-    return ProcessPoolExecutor(max_workers=int(workers), mp_context=mp.get_context("spawn"),
-                               initializer=_init_worker, initargs=(current_cache_dir(), os.getpid()))
-
-
-def stop_executor(executor: ProcessPoolExecutor | None, *, kill: bool = False, timeout_s: float = 5.0) -> None:
-    """Shut ``executor`` down. ``kill=False``: wait for the running tasks (queued ones are cancelled).
-    ``kill=True`` (an error or a signal on the way out): terminate the worker processes now (SIGTERM,
-    then SIGKILL after ``timeout_s``) and wait until they are gone, so that none outlives this process."""
-    if executor is None:
-        return
-    if not kill:
-        executor.shutdown(wait=True, cancel_futures=True)
-        return
-    procs = list((getattr(executor, "_processes", None) or {}).values())
-    for p in procs:
-        try:
-            p.terminate()
-        except (OSError, ValueError, AttributeError):
-            pass
-    for p in procs:
-        try:
-            p.join(timeout_s)
-            if p.is_alive():
-                p.kill()
-                p.join(timeout_s)
-        except (OSError, ValueError, AssertionError, AttributeError):
-            pass
-    try:  # the pool's manager thread sees the dead workers and closes the queues; wait for it, so that
-        # their semaphores are released (else the resource tracker warns of "leaked semaphore objects")
-        executor.shutdown(wait=True, cancel_futures=True)
-    except Exception:  # noqa: BLE001 - a pool whose workers were killed may complain; they are gone
-        pass
-
-
-#: resident memory of one worker process once it has imported JAX and fitted (GT35V, measured ~0.3-0.5 GB)
-WORKER_MEMORY_BYTES = 500 * 1024**2
-
-
-def usable_cores() -> int:
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
-def cap_workers(requested: int, *, cores: int | None = None, memory_bytes: int | None = -1) -> tuple[int, str | None]:
-    """``(workers, why)``: ``requested`` capped by the usable CPU cores and by the available memory at
-    :data:`WORKER_MEMORY_BYTES` per worker (at least 1); ``why`` says what capped it, None when nothing
-    did. ``cores``/``memory_bytes`` default to this machine's (``memory_bytes=None``: unknown, no cap)."""
-    cores = usable_cores() if cores is None else int(cores)
-    memory = available_memory_bytes() if memory_bytes == -1 else memory_bytes
-    by_memory = None if memory is None else max(1, int(memory // WORKER_MEMORY_BYTES))
-    n = max(1, min(int(requested), cores, by_memory if by_memory is not None else int(requested)))
-    if n >= requested:
-        return int(requested), None
-    mem = "" if memory is None else (f", {memory / 1024**3:.1f} GB available memory at about "
-                                     f"{WORKER_MEMORY_BYTES / 1024**3:.1f} GB per worker")
-    return n, f"{cores} usable CPU core{'s' if cores != 1 else ''}{mem}"
+    """A pool of ``workers`` spawned processes sharing this process' compilation cache
+    (:func:`jturbo.processes.spawn_executor`: each worker ignores SIGINT, exits by itself when this process
+    dies) and set up for the lab (:func:`_lab_worker_setup`)."""
+    return spawn_executor(workers, initializer=_lab_worker_setup)
 
 
 def _compare_one(m, family, protocols, options, figure_folder: str | None = None, dpi: float | None = None):

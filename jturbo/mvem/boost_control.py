@@ -184,7 +184,7 @@ def mvem_steady(plant: CoupledPlant, params, y_guess, opening, throttle_deg, spe
     return o["y"]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _compiled_step(plant: CoupledPlant, options: LoopOptions):
     def run(params, act_params, y0, u_m, act_in, t_out):
         sol = _solve(plant, (params, act_params, u_m, act_in), y0, t_out[0], t_out[-1], diffrax.SaveAt(ts=t_out),
@@ -317,7 +317,7 @@ class MvemLoopResult(NamedTuple):
     states: np.ndarray  # (K, n) coupled states at the samples
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _compiled_loop(plant: CoupledPlant, settings: PIDSettings, options: LoopOptions, reference_model: bool):
     h = settings.h
     tq = [i for i, (name, _) in enumerate(plant.model.outputs) if name == "torque_Nm"]

@@ -77,7 +77,7 @@ def simulate_outputs(model: Model, params, y0, ts_in, us_in, t_obs, outputs: tup
     return jnp.stack([outs[k] for k in outputs], axis=-1)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def residual_function(model: Model, names: tuple, outputs: tuple, options: SolverOptions = ID_OPTIONS):
     """``residual(theta, data)`` (one identity per model/parameter set/outputs: the LM compile-cache key)."""
 
@@ -106,6 +106,7 @@ def identify(model: Model, params, y0, ts_in, us_in, t_obs, obs, sigma, outputs:
              options: SolverOptions = ID_OPTIONS, max_steps: int = 40) -> TransientFit:
     """Fit ``theta0``'s parameters to ``obs`` (T, k) of ``outputs`` at ``t_obs`` (module docstring)."""
     from jturbo.fitting import Positive, least_squares
+    from jturbo.fitting import SolverOptions as FitOptions
 
     names = tuple(theta0)
     for n in names:
@@ -121,7 +122,7 @@ def identify(model: Model, params, y0, ts_in, us_in, t_obs, obs, sigma, outputs:
         {"params": params, "theta0": th0, "y0": jnp.asarray(y0), "ts_in": jnp.asarray(ts_in),
          "us_in": jnp.asarray(us_in), "t_obs": jnp.asarray(t_obs), "obs": jnp.asarray(obs),
          "sigma": jnp.asarray(sigma, float)},
-        transform={k: Positive() for k in names}, max_steps=max_steps)
+        transform={k: Positive() for k in names}, options=FitOptions(max_steps=max_steps))
     return TransientFit(names, {k: float(res.params[k]) * th0[k] for k in names},
                         {k: float(res.param_std[k]) * th0[k] for k in names}, th0, bool(res.converged),
                         str(res.message), int(res.n_steps), float(res.cost), int(res.n_residuals), dict(res.timings))

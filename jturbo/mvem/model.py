@@ -531,13 +531,13 @@ def simulate(model: Model, params, y0, inputs, t_out, options: SolverOptions = S
     return jnp.where(bad, jnp.nan, sol.ys), sol
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def compiled_simulate(model: Model, options: SolverOptions = SolverOptions()):
     """jit-compiled ``(params, y0, inputs, t_out) -> states`` for one model (shared by callers/tests)."""
     return jax.jit(lambda params, y0, inputs, t_out: simulate(model, params, y0, inputs, t_out, options)[0])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def compiled_batch_simulate(model: Model, options: SolverOptions = SolverOptions()):
     """jit(vmap) over scenarios: ``(params, y0 (B, n), inputs (batched pytree), t_out) -> (B, T, n)``."""
     one = lambda params, y0, inputs, t_out: simulate(model, params, y0, inputs, t_out, options)[0]  # noqa: E731

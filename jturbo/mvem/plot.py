@@ -11,12 +11,28 @@ from __future__ import annotations
 import numpy as np
 
 
-def plot_transient(res: dict, title: str = ""):
-    """Figure (4 panels) from :func:`jturbo.mvem.transient.simulate_profile`'s result."""
+def _panels():
+    """A figure of four stacked panels sharing the time axis."""
     import matplotlib.pyplot as plt
 
+    return plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+
+
+def _finish(fig, ax, title: str):
+    """Time label on the last panel, light grids, the title on the first panel, tight layout."""
+    ax[-1].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    if title:
+        ax[0].set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_transient(res: dict, title: str = ""):
+    """Figure (4 panels) from :func:`jturbo.mvem.transient.simulate_profile`'s result."""
     t, o, u = res["t"], res["outputs"], res["inputs"]
-    fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    fig, ax = _panels()
     for key, label in (("p_ic_Pa", "boost p_ic"), ("p_im_Pa", "intake manifold p_im")):
         if key in o:
             ax[0].plot(t, np.asarray(o[key]) * 1e-3, label=label)
@@ -35,20 +51,12 @@ def plot_transient(res: dict, title: str = ""):
     if "torque_Nm" in o:
         ax[3].plot(t, o["torque_Nm"], color="C3")
     ax[3].set_ylabel("torque [N m]")
-    ax[3].set_xlabel("time [s]")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-    if title:
-        ax[0].set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, title)
 
 
 def plot_boost_loop(res, title: str = ""):
     """Figure (4 panels) of a closed-loop run (:func:`jturbo.mvem.boost_control.simulate_loop`)."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    fig, ax = _panels()
     ax[0].plot(res.t, res.p_ref, "k--", label="reference")
     ax[0].plot(res.t, res.p_boost, label="boost p_ic")
     ax[0].set_ylabel("pressure [kPa]")
@@ -61,10 +69,4 @@ def plot_boost_loop(res, title: str = ""):
     ax[2].legend(loc="best")
     ax[3].plot(res.t, res.volt)
     ax[3].set_ylabel("supply [V]")
-    ax[3].set_xlabel("time [s]")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-    if title:
-        ax[0].set_title(title, fontsize=9)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, title)

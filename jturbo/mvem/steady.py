@@ -59,14 +59,14 @@ def steady_outputs(model: Model, params, u, y_guess, options: SteadyOptions = St
     return out
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def compiled_steady(model: Model, options: SteadyOptions = SteadyOptions()):
     """jit(vmap over input vectors) of :func:`steady_outputs`: ``(params, us (B, n_u), y_guess) -> dict``."""
     one = lambda params, u, y0: steady_outputs(model, params, u, y0, options)  # noqa: E731
     return jax.jit(jax.vmap(one, in_axes=(None, 0, None)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def compiled_steady_point(model: Model, options: SteadyOptions = SteadyOptions()):
     """jit of :func:`steady_outputs` for one input vector: ``(params, u (n_u,), y_guess) -> dict``.
 

@@ -9,6 +9,8 @@ linearly interpolated between the profile rows, and evaluates the model's named 
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -59,10 +61,6 @@ def simulate_profile(model: Model, params, y_init, profile: Profile, rate_hz: fl
             "outputs": {k: np.asarray(v) for k, v in outs.items()}, "states": ys, "initial_state": how}
 
 
-_OUT_CACHE: dict = {}
-
-
+@functools.lru_cache(maxsize=128)
 def _outputs(model: Model):
-    if model not in _OUT_CACHE:
-        _OUT_CACHE[model] = jax.jit(jax.vmap(lambda p, y, u: named_outputs(model, p, y, u), in_axes=(None, 0, 0)))
-    return _OUT_CACHE[model]
+    return jax.jit(jax.vmap(lambda p, y, u: named_outputs(model, p, y, u), in_axes=(None, 0, 0)))

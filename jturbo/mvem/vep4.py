@@ -238,7 +238,7 @@ def _model(name: str, bounded: bool) -> Model:
                  (Lag("wastegate", "wastegate"),), outputs=OUTPUTS)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _raw(folder: str):
     return read_parameter_files(folder)
 

@@ -38,9 +38,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.family import AbstractFamily, FamilyError, FamilyFit, is_traced, traced_call
+from jturbo.family import AbstractFamily, FamilyError, FamilyFit, FitRecord, is_traced, traced_call
 from jturbo.maps import TurbineMap
 from jturbo.metrics import error_stats
+from jturbo.padding import bucket_size, pad_to
 from jturbo.turbine import efficiency as te
 from jturbo.turbine import scales as sc
 from jturbo.turbine import vane as vb
@@ -53,11 +54,8 @@ PREDICT_BUCKETS = (65536,)
 
 
 def bucket(n: int, buckets=POINT_BUCKETS) -> int:
-    for b in buckets:
-        if n <= b:
-            return b
-    step = buckets[-1]
-    return int(np.ceil(n / step) * step)
+    """Smallest bucket >= n, above the largest its next multiple (:func:`jturbo.padding.bucket_size`)."""
+    return bucket_size(n, buckets, beyond="multiple")
 
 
 @dataclass(frozen=True)
@@ -160,19 +158,19 @@ def check_direction(family, direction) -> str:
 
 
 # ---- the fitted model -----------------------------------------------------------------------------
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vmapped(family: AbstractTurbineFamily, method: str):
     fn = getattr(family, method)
     return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0, 0)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vmapped_slope(family: AbstractTurbineFamily, method: str):
     fn = jax.grad(getattr(family, method), argnums=3)
     return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0, 0)))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _shared_efficiency(mode: str, degree: int, slope: bool):
     """The U/C efficiency model (2.46) of every grey-box family, compiled once per vane basis (not per family)."""
 
@@ -190,7 +188,7 @@ def _predictor(family: AbstractTurbineFamily, method: str, slope: bool = False):
     return _vmapped_slope(family, method) if slope else _vmapped(family, method)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vmapped_zero(family: AbstractTurbineFamily):
     return jax.jit(jax.vmap(family.zero_flow_ratio, in_axes=(None, None, 0, 0)))
 
@@ -201,11 +199,11 @@ def _uc(params, scales, speed, ratio, vane):
 
 
 def _pad(a: np.ndarray, size: int) -> np.ndarray:
-    return np.concatenate([a, np.full(size - a.size, a[-1] if a.size else 0.0)])
+    return pad_to(a, size, "last" if a.size else 0.0)
 
 
 @dataclass
-class TurbineFit(FamilyFit):
+class TurbineFit(FitRecord, FamilyFit):
     """A fitted turbine family: parameters, fit diagnostics and vectorised predictions.
 
     Attributes:
@@ -221,15 +219,8 @@ class TurbineFit(FamilyFit):
         extra: family-specific diagnostics (e.g. the staged procedure's intermediate values).
     """
 
-    family: AbstractTurbineFamily
-    params: dict
-    scales: sc.TurbineScales
-    results: dict = field(default_factory=dict)
-    nominal: tuple[str, ...] = ()
-    notes: list[str] = field(default_factory=list)
-    map_name: str | None = None
-    param_std: dict | None = None
-    efficiency_fitted: bool | None = None
+    # the fields: family, params, scales (TurbineScales); results, nominal, notes, map_name, param_std,
+    # efficiency_fitted (jturbo.family.FamilyFit and FitRecord); then these
     extra: dict = field(default_factory=dict)
     direction: str = "I"
 
@@ -343,11 +334,9 @@ def padded_points(m: TurbineMap, size: int | None = None) -> dict:
     """
     n = m.n_points
     size = bucket(n) if size is None else size
-    pad = size - n
 
-    def p(a, fill=None):
-        a = np.asarray(a, float)
-        return np.concatenate([a, np.full(pad, a[0] if fill is None else fill)])
+    def p(a, fill="first"):
+        return pad_to(np.asarray(a, float), size, fill)
 
     eta = np.asarray(m.efficiency, float) if m.efficiency is not None else np.full(n, 0.5)
     return {"speed": p(m.speed), "ratio": p(m.expansion_ratio), "flow": p(m.mass_flow),
@@ -383,7 +372,7 @@ def initial_efficiency(family: AbstractTurbineFamily, m: TurbineMap, scales) -> 
     return a
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def flow_residual(family: AbstractTurbineFamily):
     """Residual of the flow fit: relative flow error at every (padded) point (cached per family)."""
 
@@ -399,14 +388,14 @@ def flow_residual(family: AbstractTurbineFamily):
 def fit_flow_stage(family: AbstractTurbineFamily, m: TurbineMap, scales, pts: dict, p0: dict, *,
                    max_steps: int, **lsq):
     """Least squares of the relative flow error over all flow parameters: ``(FitResult, notes)``."""
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     free, notes = family.free_mask(p0, m, scales)
     tr = family.transforms(p0)["flow"]
     data = {"speed": pts["speed"], "ratio": pts["ratio"], "vane": pts["vane"], "flow": pts["flow"],
             "scales": scales, "eff": jax.tree_util.tree_map(jnp.asarray, p0["eff"])}
     res = least_squares(flow_residual(family), p0["flow"], data, weights=pts["weight"], transform=tr,
-                        free=free, max_steps=max_steps, **lsq)
+                        free=free, options=SolverOptions.from_keywords(max_steps=max_steps, **lsq))
     return res, notes
 
 

@@ -166,7 +166,7 @@ def fit_efficiency(scales, speed, expansion_ratio, vane, eta, weights, mode: str
     position and speed of the clamped range, by a penalty of weight ``CURVATURE_WEIGHT`` (the curvature is
     linear in s, so the two ends of the range suffice).
     """
-    from jturbo.fitting import least_squares
+    from jturbo.fitting import SolverOptions, least_squares
 
     X, W = design(scales, speed, expansion_ratio, vane, mode, degree)
     a0, free, n_fixed = linear_solution(X, W, eta, weights)
@@ -182,7 +182,8 @@ def fit_efficiency(scales, speed, expansion_ratio, vane, eta, weights, mode: str
             "lam": jnp.asarray(CURVATURE_WEIGHT if on else 0.0)}
     w = np.concatenate([np.asarray(weights, float), np.ones(Wk.shape[0] * s_k.size)])
     res = least_squares(eff_residual, {"a": jnp.asarray(a0)}, data, weights=jnp.asarray(w),
-                        free={"a": np.asarray(free)} if n_fixed else None, max_steps=max_steps, **lsq)
+                        free={"a": np.asarray(free)} if n_fixed else None,
+                        options=SolverOptions.from_keywords(max_steps=max_steps, **lsq))
     a = np.asarray(res.params["a"])
     if on:
         k0 = np.asarray(curvature(Wk @ a0, s_k))

@@ -199,7 +199,7 @@ class TurbineMLP(AbstractTurbineFamily):
         return lo, hi
 
     def fit_procedure(self, m: TurbineMap, direction: str = "I", *, max_steps: int | None = None, **lsq) -> TurbineFit:
-        from jturbo.fitting import multistart
+        from jturbo.fitting import SolverOptions, multistart
 
         check_direction(self, direction)
         self.check_map(m)
@@ -218,8 +218,9 @@ class TurbineMLP(AbstractTurbineFamily):
                 "w_vane": np.asarray(1.0), **virtual_points(m, scales, d)}
         p0 = self.init_params(m, scales)
         best, summary = multistart(mlp_residual, p0["flow"], data, n_starts=int(self.n_starts), seed=int(self.seed),
-                                   bounds=self.start_bounds(p0), max_steps=max_steps, covariance=False,
-                                   rtol=float(lsq.pop("rtol", self.rtol)), **lsq)
+                                   bounds=self.start_bounds(p0),
+                                   options=SolverOptions.from_keywords(max_steps=max_steps, covariance=False,
+                                                                       rtol=float(lsq.pop("rtol", self.rtol)), **lsq))
         notes.append(f"{self.name}: {summary}")
         params = {"flow": best.params, "eff": {}}
         nan = jax.tree_util.tree_map(lambda a: np.full(np.shape(a), np.nan), params)  # no covariance for a network

@@ -9,6 +9,7 @@ import jax
 import pytest
 from runtime_state import pristine_cache
 
+from jturbo import runtime
 from jturbo.cli import main
 from jturbo.data import sample_path
 
@@ -36,8 +37,10 @@ def test_info_json_counts_entries_files_and_bytes(env, tmp_path, capsys):
     env.setenv("JTURBO_CACHE_DIR", str(folder))
     assert main(["cache", "info", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
+    bound, why = runtime.cache_bound()
     assert d == {"path": str(folder), "source": "$JTURBO_CACHE_DIR", "enabled": True, "exists": True,
-                 "entries": 2, "files": 3, "bytes": 3080, "other_files": 2}
+                 "entries": 2, "files": 3, "bytes": 3080, "other_files": 2, "lock_file": False,
+                 "max_bytes": bound, "bound": why}
 
 
 def test_info_table_names_the_folder_and_size(env, tmp_path, capsys):

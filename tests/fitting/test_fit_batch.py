@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jturbo.fitting import FitInputError, bucket_size, fit_ragged, least_squares, pad_to_bucket
+from jturbo.fitting import FitInputError, SolverOptions, bucket_size, fit_ragged, least_squares, pad_to_bucket
 
 TRUTHS = [{"a": 2.0, "k": 1.3}, {"a": 1.0, "k": 0.4}, {"a": 3.5, "k": 2.2}]
 SIZES = [20, 27, 31]
@@ -67,8 +67,9 @@ def test_work_queue_equals_plain_vmapped_while_loop_lane_by_lane():
     rng = np.random.default_rng(7)
     B = 70
     p0 = {"a": rng.uniform(0.2, 6.0, B), "k": rng.uniform(0.05, 5.0, B)}
-    q = fit_batch(res_decay, p0, (x, y), data_in_axes=None, max_steps=8)
-    v = fit_batch(res_decay, p0, (x, y), data_in_axes=None, max_steps=8, solver_options={"queue_width": 0})
+    q = fit_batch(res_decay, p0, (x, y), data_in_axes=None, options=SolverOptions(max_steps=8))
+    v = fit_batch(res_decay, p0, (x, y), data_in_axes=None,
+                  options=SolverOptions(max_steps=8, method_options={"queue_width": 0}))
     assert set(q.termination) >= {"max_steps"} and np.any(q.converged)
     assert q.termination == v.termination
     np.testing.assert_array_equal(q.n_steps, v.n_steps)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jturbo.errors import FitError, JturboError
-from jturbo.fitting import FitInputError, fit_batch, least_squares
+from jturbo.fitting import FitInputError, SolverOptions, fit_batch, least_squares
 
 X = np.linspace(0.0, 4.0, 30)
 Y = 2.0 * np.exp(-1.3 * X) + 0.5
@@ -36,7 +36,7 @@ def test_nan_in_data_terminates_nonfinite():
     assert r.n_steps == 0
     assert "NaN" in r.message
     with pytest.raises(FitError, match="nonfinite"):
-        least_squares(res_decay, P0, (X, y), throw=True)
+        least_squares(res_decay, P0, (X, y), options=SolverOptions(throw=True))
 
 
 def test_inf_residual_at_start_terminates_nonfinite():
@@ -80,7 +80,7 @@ def test_singular_jacobian_is_flagged_with_no_covariance():
     # the identifiable parameters are still fitted
     assert float(r.params["k"]) == pytest.approx(1.3, rel=1e-8)
     with pytest.raises(FitError, match="singular"):
-        least_squares(res_unused_param, P0, (X, y), throw=True)
+        least_squares(res_unused_param, P0, (X, y), options=SolverOptions(throw=True))
     with pytest.raises(FitError, match="no covariance"):
         r.predict_std(lambda p: p["a"])
     # holding the unidentifiable parameter fixed cures it
@@ -89,11 +89,11 @@ def test_singular_jacobian_is_flagged_with_no_covariance():
 
 
 def test_iteration_cap_gives_not_converged():
-    r = least_squares(res_decay, P0, (X, Y), max_steps=2)
+    r = least_squares(res_decay, P0, (X, Y), options=SolverOptions(max_steps=2))
     assert not r.converged and r.termination == "max_steps" and r.n_steps == 2
     assert r.timings["cache_hit"] or r.timings["compile_s"] > 0
     with pytest.raises(FitError, match="max_steps"):
-        least_squares(res_decay, P0, (X, Y), max_steps=2, throw=True)
+        least_squares(res_decay, P0, (X, Y), options=SolverOptions(max_steps=2, throw=True))
     # FitError is part of the package hierarchy
     assert issubclass(FitError, JturboError)
 
@@ -112,17 +112,17 @@ def test_batched_failures_are_per_lane():
 
 def test_bad_inputs_raise_specific_errors():
     with pytest.raises(FitInputError, match="method must be one of"):
-        least_squares(res_decay, P0, (X, Y), method="newton")
+        least_squares(res_decay, P0, (X, Y), options=SolverOptions(method="newton"))
     with pytest.raises(FitInputError, match="weights have shape"):
         least_squares(res_decay, P0, (X, Y), weights=np.ones(5))
     with pytest.raises(FitInputError, match="1-D array"):
         least_squares(lambda p, d: jnp.zeros((3, 2)) * p["a"], P0, None)
     with pytest.raises(FitInputError, match="max_steps"):
-        least_squares(res_decay, P0, (X, Y), max_steps=-1)
+        least_squares(res_decay, P0, (X, Y), options=SolverOptions(max_steps=-1))
     with pytest.raises(FitInputError, match="rtol"):
-        least_squares(res_decay, P0, (X, Y), rtol=float("nan"))
+        least_squares(res_decay, P0, (X, Y), options=SolverOptions(rtol=float("nan")))
     with pytest.raises(FitInputError, match="unknown option"):
-        least_squares(res_decay, P0, (X, Y), solver_options={"dampnig": 1.0})
+        least_squares(res_decay, P0, (X, Y), options=SolverOptions(method_options={"dampnig": 1.0}))
     with pytest.raises(FitInputError, match="not finite"):
         least_squares(res_decay, {"a": np.nan, "k": 0.5, "c": 0.0}, (X, Y))
     with pytest.raises(FitInputError, match="weights must be finite"):

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jturbo.fitting import least_squares
+from jturbo.fitting import SolverOptions, least_squares
 
 X = np.linspace(-2.0, 2.0, 40)
 Y = np.sin(1.5 * X)
@@ -31,7 +31,7 @@ def _cost(model):
 
 def test_lbfgs_fits_a_tiny_mlp(mlp0):
     c0 = _cost(mlp0)
-    r = least_squares(res_mlp, mlp0, (X, Y), method="lbfgs", max_steps=600)
+    r = least_squares(res_mlp, mlp0, (X, Y), options=SolverOptions(method="lbfgs", max_steps=600))
     assert r.method == "lbfgs" and r.n_params == 8 + 8 + 8 + 1
     assert isinstance(r.params, eqx.nn.MLP)
     assert r.cost == pytest.approx(_cost(r.params), rel=1e-10)  # params are the fitted network
@@ -43,7 +43,8 @@ def test_lbfgs_fits_a_tiny_mlp(mlp0):
 
 def test_adam_decreases_the_loss_and_says_why_it_stopped(mlp0):
     c0 = _cost(mlp0)
-    r = least_squares(res_mlp, mlp0, (X, Y), method="adam", max_steps=1500, solver_options={"learning_rate": 2e-2})
+    r = least_squares(res_mlp, mlp0, (X, Y), options=SolverOptions(
+        method="adam", max_steps=1500, method_options={"learning_rate": 2e-2}))
     assert r.cost < 1e-2 * c0
     assert r.termination == "max_steps" and not r.converged and r.n_steps == 1500
     assert "iteration cap" in r.message

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jturbo.fitting import Positive, least_squares
+from jturbo.fitting import Positive, SolverOptions, least_squares
 from jturbo.fitting.levenberg_marquardt import LMOptions, lm_solve
 
 
@@ -115,7 +115,7 @@ def test_transformed_covariance_is_in_physical_units():
 
 def test_gauss_newton_recovers_noise_free_parameters():
     x, y = _data("exp_decay", noisy=False)
-    r = least_squares(res_decay, CASES["exp_decay"][4], (x, y), method="gauss_newton")
+    r = least_squares(res_decay, CASES["exp_decay"][4], (x, y), options=SolverOptions(method="gauss_newton"))
     assert r.converged, r.message
     for k, v in CASES["exp_decay"][3].items():
         assert float(r.params[k]) == pytest.approx(v, rel=1e-8)
@@ -124,7 +124,8 @@ def test_gauss_newton_recovers_noise_free_parameters():
 def test_qr_linear_solver_matches_cholesky():
     d = _data("rational_pole", noisy=True, seed=4)
     a = least_squares(res_rational, CASES["rational_pole"][4], d)
-    b = least_squares(res_rational, CASES["rational_pole"][4], d, solver_options={"linear_solver": "qr"})
+    b = least_squares(res_rational, CASES["rational_pole"][4], d,
+                      options=SolverOptions(method_options={"linear_solver": "qr"}))
     assert b.converged
     for k in a.params:
         assert float(b.params[k]) == pytest.approx(float(a.params[k]), rel=1e-7)
