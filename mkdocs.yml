@@ -134,6 +134,7 @@ nav:
       - MVEM transients, loop, benchmark: notes/mvem.md
       - Constrained optimiser: notes/optimize.md
       - Latency (2026-12-22): notes/2026-12-22-latency.md
+      - Solver options, pool, padding, caches (2026-12-22): notes/2026-12-22-architecture.md
       - Data copy: notes/data_copy.md
       - Wastegate Dahl refit: notes/wastegate_dahl_refit.md
       - Docs build time: notes/docs_build.md

@@ -135,16 +135,23 @@ def _median(xs):
 
 
 def old_vs_new(map_path: Path, rev: str, repeats: int) -> list[tuple[str, str, dict]]:
-    """Cold run of each tree, then ``repeats`` warm runs alternating old and new: (tree, run, result) rows."""
+    """Cold run of each tree, then ``repeats`` warm runs alternating old and new: (tree, run, result) rows
+    (each row is also printed as soon as it is measured, so a run cut short still says what it saw)."""
+    rows = []
+
+    def measure(name, run, tree, cache, out):
+        r = run_command(map_path, cache, out, tree)
+        rows.append((name, run, r))
+        print(f"  measured {name} {run}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s cpu", flush=True)
+
     with tempfile.TemporaryDirectory(prefix="jturbo-bench-") as tmp:
         tmp = Path(tmp)
         trees = {"old": export_revision(rev, tmp / "old"), "new": REPO}
-        rows = [(name, "cold", run_command(map_path, tmp / f"cache-{name}", tmp / f"{name}-cold", tree))
-                for name, tree in trees.items()]
+        for name, tree in trees.items():
+            measure(name, "cold", tree, tmp / f"cache-{name}", tmp / f"{name}-cold")
         for k in range(repeats):
             for name, tree in trees.items():
-                rows.append((name, f"warm {k + 1}",
-                             run_command(map_path, tmp / f"cache-{name}", tmp / f"{name}-warm{k}", tree)))
+                measure(name, f"warm {k + 1}", tree, tmp / f"cache-{name}", tmp / f"{name}-warm{k}")
     return rows
 
 

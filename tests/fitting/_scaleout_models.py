@@ -10,7 +10,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo.fitting import Positive
+from jturbo.fitting import Positive, SolverOptions
 
 
 def rational_residual(params, data):
@@ -57,7 +57,7 @@ def case(name: str):
     """
     if name == "plain":
         p0, data, t = rational_problems(5, seed=1)
-        return p0, data, {"solver_options": {"queue_width": 2}}, t
+        return p0, data, {"options": SolverOptions(method_options={"queue_width": 2})}, t
     if name == "masked":
         p0, data, t = rational_problems(3, n_points=20, seed=2)
         w = np.ones_like(data["y"])
