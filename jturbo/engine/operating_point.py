@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo import thermo
+from jturbo import padding, thermo
 from jturbo.combustion import geometry as geo
 from jturbo.engine.air_path import AirPath, FittedCompressor, FittedTurbine, outside_description
 from jturbo.engine.cylinder import Controls, EngineConfig, IVCState
@@ -48,7 +48,6 @@ from jturbo.engine.friction import ChenFlynn
 from jturbo.engine.newton import newton_root
 from jturbo.engine.open_cycle import open_cycle
 from jturbo.errors import JturboError
-from jturbo.padding import pad_to
 
 #: names of the unknowns and of the residuals, in order
 UNKNOWNS = ("turbo_rpm", "p_boost_Pa", "p_exhaust_Pa", "T_ivc_K", "residual_fraction")
@@ -233,7 +232,7 @@ class OperatingPointModel:
 
         def flat(v):
             v = np.broadcast_to(v, shape).reshape(n)
-            return jnp.asarray(pad_to(v, m))
+            return jnp.asarray(padding.pad_to(v, m))
 
         sc = self.scalings() if scalings is None else scalings
         sc = tuple(type(s)(*(jnp.asarray(x, float) for x in s)) for s in sc)
