@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jturbo import thermo
+from jturbo import padding, thermo
 from jturbo.combustion import geometry as geo
 from jturbo.engine.air_path import AirPath, FittedCompressor, FittedTurbine, outside_description
 from jturbo.engine.cylinder import Controls, EngineConfig, IVCState
@@ -259,7 +259,7 @@ class OperatingPointModel:
 
         def flat(v):
             v = np.broadcast_to(v, shape).reshape(n)
-            return jnp.asarray(np.concatenate([v, np.repeat(v[-1:], m - n)]))
+            return jnp.asarray(padding.pad_to(v, m))
 
         sc = self.scalings() if scalings is None else scalings
         sc = tuple(type(s)(*(jnp.asarray(x, float) for x in s)) for s in sc)
