@@ -8,6 +8,7 @@ Result folders (``--out DIR`` of compare, fit, wiebe, actuator identify) are wri
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 from jturbo.data import sample_path
@@ -28,6 +29,24 @@ def add_input_arguments(p) -> None:
 def add_output_arguments(p, what: str) -> None:
     p.add_argument("--out", required=True, metavar="FILE", help=f"{what} to write")
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+
+
+def add_result_folder_arguments(p, contents: str) -> None:
+    """``--out DIR [--force] [--json]`` of a command that writes a result folder holding ``contents``."""
+    p.add_argument("--out", metavar="DIR", help=f"folder for {contents}, required")
+    p.add_argument("--force", action="store_true",
+                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
+
+
+def progress(command: str):
+    """A ``say(message)`` that prints ``command [  12.3 s] message`` to stderr (time since this call)."""
+    t0 = time.perf_counter()
+
+    def say(message: str) -> None:
+        print(f"{command} [{time.perf_counter() - t0:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    return say
 
 
 def input_path(args) -> Path:

@@ -31,12 +31,11 @@ Compiled programs are kept in JAX's persistent cache (``$JTURBO_JAX_CACHE``, def
 from __future__ import annotations
 
 import json
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from jturbo.cli._common import add_result_folder_arguments, progress
 from jturbo.errors import JturboError
 
 EXIT_NOT_CONVERGED = 1
@@ -63,20 +62,10 @@ def register(subparsers) -> None:
     p.add_argument("--t-ivc", type=float, metavar="K", dest="t_ivc", help="temperature at IVC [K]")
     p.add_argument("--calibrate", metavar="TRACE", help="pressure trace to calibrate the constants to")
     p.add_argument("--max-steps", type=int, default=30, metavar="N", help="calibration iteration cap (default 30)")
-    p.add_argument("--out", metavar="DIR", help="folder for summary.json, cycle.csv and figures, required")
-    p.add_argument("--force", action="store_true",
-                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
+    add_result_folder_arguments(p, "summary.json, cycle.csv and figures")
     p.set_defaults(handler=run)
 
 
-def _say():
-    t0 = time.perf_counter()
-
-    def say(message: str) -> None:
-        print(f"cycle [{time.perf_counter() - t0:6.1f} s] {message}", file=sys.stderr, flush=True)
-
-    return say
 
 
 def _f(x):
@@ -119,7 +108,7 @@ def _work(args, out: Path):
     from jturbo.engine.io import read_case
     from jturbo.io.traces import read_trace
 
-    say = _say()
+    say = progress("cycle")
     say(f"reading {args.engine}" + (f" and {args.op}" if args.op else ""))
     case = read_case(args.engine, args.op, speed_rpm=args.speed, soi_deg=args.soi, fuel_mg=args.fuel, egr=args.egr,
                      p_ivc_bar=args.p_ivc, T_ivc_K=args.t_ivc, calibrating=args.calibrate is not None)

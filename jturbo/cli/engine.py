@@ -36,12 +36,11 @@ not converge (results are still written); 2 for bad input.
 from __future__ import annotations
 
 import json
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from jturbo.cli._common import add_result_folder_arguments, progress
 from jturbo.errors import JturboError
 
 EXIT_NOT_CONVERGED = 1
@@ -91,10 +90,7 @@ def register(subparsers) -> None:
                    help="full wastegate area [m^2] (default 5e-4)")
     p.add_argument("--scale-c", metavar="FLOW,SPEED", help="compressor map scale factors (default: automatic)")
     p.add_argument("--scale-t", metavar="FLOW,SPEED", help="turbine map scale factors (default: automatic)")
-    p.add_argument("--out", metavar="DIR", help="folder for result.json, points.csv and figures, required")
-    p.add_argument("--force", action="store_true",
-                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
+    add_result_folder_arguments(p, "result.json, points.csv and figures")
     p.set_defaults(handler=run)
 
 
@@ -121,9 +117,6 @@ def _scaling(text, what):
     return MapScaling(float(v[0]), float(v[1]))
 
 
-def _say():
-    t0 = time.perf_counter()
-    return lambda msg: print(f"engine [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
 def run(args) -> int:
@@ -219,7 +212,7 @@ def _solve(args, out: Path) -> dict:
     from jturbo.engine.wiebe_cylinder import DieselDoubleWiebe, SIWiebeTwoZone
     from jturbo.io.traces import read_engine
 
-    say = _say()
+    say = progress("engine")
     si = args.cylinder == "si"
     geometry, op = read_engine(args.engine)
     engine = _engine(args, geometry, op)

@@ -19,10 +19,9 @@ map is one line ``jturbo: error: ...`` and exit 2. Progress goes to stderr.
 from __future__ import annotations
 
 import json
-import sys
-import time
 from pathlib import Path
 
+from jturbo.cli._common import add_result_folder_arguments, progress
 from jturbo.errors import JturboError
 
 EXIT_NOT_CONVERGED = 1
@@ -36,16 +35,10 @@ def register(subparsers) -> None:
                     "converge, 2 for bad input.")
     p.add_argument("study_file", nargs="?", metavar="STUDY.toml", help="study file (see docs/guide/optimize.md)")
     p.add_argument("--study", metavar="NAME", help="a built-in study instead of a file: bsfc_min")
-    p.add_argument("--out", metavar="DIR", help="folder for result.json, cases.csv and figures, required")
-    p.add_argument("--force", action="store_true",
-                   help="replace DIR if it is a results folder jturbo wrote (nothing else is ever replaced)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of a report")
+    add_result_folder_arguments(p, "result.json, cases.csv and figures")
     p.set_defaults(handler=run)
 
 
-def _say():
-    t0 = time.perf_counter()
-    return lambda msg: print(f"optimize [{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
 def run(args) -> int:
@@ -64,7 +57,7 @@ def run(args) -> int:
     from jturbo.studies.report import write_result_folder
     from jturbo.studies.run import run_study
 
-    say = _say()
+    say = progress("optimize")
     inputs = [spec.compressor_map, spec.turbine_map] + ([spec.path] if spec.path else [])
     with output_folder(Path(args.out), force=args.force, inputs=inputs, command=command_line()) as tmp:
         run_ = run_study(spec, say)
