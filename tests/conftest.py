@@ -34,8 +34,18 @@ def gt35v_path() -> Path:
     return CANONICAL / "gt35v_compressor.csv"
 
 
+#: set in the environment of the fresh interpreter tests/test_fresh_process.py starts for ``fresh_process`` tests
+FRESH_PROCESS_ENV = "JTURBO_TEST_FRESH_PROCESS"
+
+
 def pytest_collection_modifyitems(items):
-    """A test parametrised with a data file left out of the repository for its licence skips, naming why."""
+    """A ``fresh_process`` test is skipped here and run by tests/test_fresh_process.py in a new interpreter
+    (when that variable is set, it runs). A test parametrised with a data file left out of the repository for
+    its licence skips, naming why."""
+    if os.environ.get(FRESH_PROCESS_ENV) != "1":
+        for item in items:
+            if item.get_closest_marker("fresh_process"):
+                item.add_marker(pytest.mark.skip(reason="runs in a fresh interpreter: tests/test_fresh_process.py"))
     if not EXCLUDED:
         return
     for item in items:

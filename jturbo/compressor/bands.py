@@ -126,14 +126,14 @@ def band_core(family, params: dict, scales, state: dict, speed, mass_flow, outpu
     return y, jnp.sqrt(var)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _vmapped_core(family, output: str):
     return jax.jit(jax.vmap(lambda p, sc, st, s, q: band_core(family, p, sc, st, s, q, output),
                             in_axes=(None, None, None, 0, 0)))
 
 
 # ---- covariance of the fitted parameters -------------------------------------------------------------------
-@functools.lru_cache(maxsize=None)
+@functools.lru_cache(maxsize=128)
 def _residual_jacobian(family, output: str):
     """jit of (params, scales, speed, flow, target, weight) -> (residuals, d residuals / d stage params)."""
 

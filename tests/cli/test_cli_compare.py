@@ -18,6 +18,7 @@ from testpaths import CANONICAL, REPO
 
 from jturbo.cli import _COMMANDS, main
 from jturbo.compressor import family_names
+from jturbo.lab.calibration import band_outputs
 from jturbo.lab.protocols import POINT_PROTOCOLS, PROTOCOLS
 
 METRIC_KEYS = ["family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n", "status",
@@ -60,10 +61,15 @@ def test_every_registered_family_under_every_protocol(full):
     assert [p["protocol"] for p in d["protocols"]] == list(PROTOCOLS)
     assert all(p["applicable"] for p in d["protocols"])  # GT35V has 7 speed lines
     # every metrics row has a status; nothing fails on GT35V; a row that is not ok carries its reason
+    bands = set(band_outputs())
+    assert any(r["output"] in bands and r["value"] is not None and np.isfinite(r["value"]) for r in d["metrics"]), \
+        "no prediction-band row with a value"
     for r in d["metrics"]:
         assert r["status"] in ("ok", "degenerate", "not_applicable"), r
         if r["status"] != "ok":
             assert r["message"]
+        if r["output"] in bands:  # calibration of the bands (issue 24): a number in value, no error statistics
+            continue
         if r["status"] in ("ok", "degenerate"):
             assert r["n"] > 0 and r["rms_pct"] >= abs(r["mean_pct"]) - 1e-12
             assert np.isclose(r["rms_pct"] ** 2, r["mean_pct"] ** 2 + r["std_pct"] ** 2, rtol=1e-9)

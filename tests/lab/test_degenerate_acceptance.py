@@ -18,6 +18,7 @@ from testpaths import COMPRESSOR_MAPS
 
 import jturbo.data
 from jturbo.io import read_map
+from jturbo.lab.calibration import band_outputs
 from jturbo.lab.compare import compare
 from jturbo.lab.judge import DEGENERATE_RMS_PCT
 
@@ -28,7 +29,7 @@ PROTOCOLS = "drop_lowest,drop_highest,physics"
 def run(path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return compare(read_map(path), families=FAMILIES, protocols=PROTOCOLS, curves=False)
+        return compare(read_map(path), families=FAMILIES, protocols=PROTOCOLS, curves=False, bands=False)  # statuses, not bands (tests/lab/test_bands_lab.py)
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +39,7 @@ def gt35v():
 
 def check_honest(c):
     mt = c.metrics
+    mt = mt[~mt.output.isin(band_outputs())]  # the bands' calibration rows carry a value, no error statistics
     ok = mt[(mt.status == "ok") & (mt.output != "efficiency")]
     assert (ok.rms_pct <= DEGENERATE_RMS_PCT).all(), ok[ok.rms_pct > DEGENERATE_RMS_PCT]
     assert set(mt.status) <= {"ok", "degenerate", "failed", "not_applicable"}
