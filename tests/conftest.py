@@ -28,6 +28,14 @@ EXCLUDED = excluded_files()
 # JTURBO_JAX_CACHE itself still wins; subprocesses inherit it.
 os.environ.setdefault("JTURBO_JAX_CACHE_DIR", str(REPO / ".pytest_cache" / "jturbo-jax"))
 
+# ... but the test processes themselves neither read nor write it: XLA segfaulted in executable.serialize()
+# (the persistent cache's write) in xdist workers that had run hundreds of tests, on three different programs
+# (docs/notes/2026-12-22-xla-crash.md). Subprocesses (CLI runs, notebook kernels, tests/test_fresh_process.py)
+# do not inherit this JAX setting and keep the cache.
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_compilation_cache", False)
+
 
 @pytest.fixture(scope="session")
 def gt35v_path() -> Path:
