@@ -78,7 +78,7 @@ class MapMeta:
         T_ref_K, p_ref_Pa: reference state of the correction, ``None`` when the source does not state it.
         diameter_m: impeller tip diameter (compressor) or rotor inlet diameter (turbine), if known.
         speed_column, flow_column: canonical column names; they carry the units (see
-            ``shared/data/maps/canonical/README.md``).
+            ``data/maps/canonical/README.md`` in the repository).
         notes: every other ``# key: value`` metadata item, in file order.
         speed_rel_tol: relative tolerance used to group points into speed lines.
     """

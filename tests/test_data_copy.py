@@ -37,7 +37,7 @@ def tool():
 def test_repo_copy_matches_its_checksums_and_holds_no_unverified_file(tool):
     rep = tool.check(DATA, source=None)
     assert rep.problems == []
-    # 84 files in ../shared/data at the copy, less those left out for their licence
+    # 84 files in the project's shared data set at the copy, less those left out for their licence
     assert len(rep.unchanged) == len(tool.read_sums(DATA)) >= 84 - len(excluded_files())
 
 
@@ -78,7 +78,7 @@ def test_the_package_bundles_the_same_bytes_as_the_repo_copy():
         assert (REPO / "jturbo" / "data" / bundled).read_bytes() == (DATA / copy).read_bytes(), bundled
 
 
-# a path expression that reaches the sibling folder: "../shared/data", / "shared" / "data", parent / "shared"
+# a path expression that reaches the sibling folder: dot-dot/shared/data, / "shared" / "data", parent / "shared"
 SHARED_READ = re.compile(r"""\bSHARED_DATA\b|\.\./shared/data|["']shared["']\s*\\?["']?\s*/\s*\\?["']data|parent\s*/\s*\\?["']shared""")
 
 
@@ -99,7 +99,7 @@ def test_the_pattern_finds_the_path_expressions_it_guards_against():
     for line in ('GT35V = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "maps"',
                  'SHARED = REPO.parent / "shared"',
                  '"DATA = Path(\\"..\\").resolve().parent / \\"shared\\" / \\"data\\" / \\"engine\\"\\n",',
-                 "jturbo wiebe ../shared/data/engine/x/pressure_trace.csv",
+                 "jturbo wiebe " + ".." + "/shared/data/engine/x/pressure_trace.csv",
                  'SMALL = SHARED_DATA / "engine" / "small_diesel_3396rpm_wiebepy"'):
         assert SHARED_READ.search(line), line
     assert not SHARED_READ.search('CANONICAL = REPO / "data" / "maps" / "canonical"')

@@ -4,7 +4,7 @@ Test modules import these names from here (``from testpaths import CANONICAL``),
 sub-folders have conftest files of their own, and ``conftest`` is not a unique module name.
 
 The one place tests find data: the repository's own copy ``data/`` (a byte-for-byte mirror of
-``../shared/data`` made by ``tools/sync_data.py``, checksums in ``data/SHA256SUMS``), so a clone with no
+the project's shared data set, made by ``tools/sync_data.py``, checksums in ``data/SHA256SUMS``), so a clone with no
 sibling folder runs the suite. The canonical map lists are written out by name, not globbed: a missing
 file fails the tests that use it (and ``tests/test_data_copy.py``), it never shrinks a parametrisation.
 A file left out of the repository for its licence (``data/EXCLUDED.txt``, path TAB reason) makes the

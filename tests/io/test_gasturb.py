@@ -1,5 +1,5 @@
 """GasTurb beta-line map files: reader against the file text and against an independent extraction of
-the same files (shared/data/maps/gspy_gasturb_format_maps), writer round trips (issue 19)."""
+the same files (data/maps/gspy_gasturb_format_maps), writer round trips (issue 19)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """NPSS map-table reader (issue 19): a hand-written table checked by hand, and the pyCycle/NPSS maps of
-shared/data/maps/pycycle_npss_maps written in NPSS table syntax and compared with the independent
-canonical conversion in shared/data/maps/canonical."""
+data/maps/pycycle_npss_maps written in NPSS table syntax and compared with the independent
+canonical conversion in data/maps/canonical."""
 
 from __future__ import annotations
 
