@@ -27,6 +27,7 @@ from jturbo.errors import JturboError
 from jturbo.maps import AbstractMap
 from jturbo.metrics import error_stats
 from jturbo.resources import check_fit_memory
+from jturbo.program_memory import release_if_near_limit
 from jturbo.runtime import enable_cache
 
 #: default family and direction of each map kind
@@ -128,6 +129,7 @@ def fit(m, family: str | None = None, direction: str | None = None, **options):
     ``JTURBO_NO_CACHE=1``: off), so the next process loads the compiled solver instead of compiling it.
     """
     enable_cache()
+    release_if_near_limit()  # a long-lived session must not reach the memory-map limit (jturbo.program_memory)
     m = load_map(m)
     family = DEFAULT_FAMILY.get(m.kind) if family is None else family
     if options.get("physics_weight") and m.kind != "compressor":

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 import jturbo  # noqa: F401  (float64 on)
+from jturbo.program_memory import release_if_near_limit
 
 from testpaths import (  # noqa: F401  (re-exported for fixtures)
     CANONICAL,
@@ -28,13 +29,14 @@ EXCLUDED = excluded_files()
 # JTURBO_JAX_CACHE itself still wins; subprocesses inherit it.
 os.environ.setdefault("JTURBO_JAX_CACHE_DIR", str(REPO / ".pytest_cache" / "jturbo-jax"))
 
-# ... but the test processes themselves neither read nor write it: XLA segfaulted in executable.serialize()
-# (the persistent cache's write) in xdist workers that had run hundreds of tests, on three different programs
-# (docs/notes/2026-12-22-xla-crash.md). Subprocesses (CLI runs, notebook kernels, tests/test_fresh_process.py)
-# do not inherit this JAX setting and keep the cache.
-import jax  # noqa: E402
 
-jax.config.update("jax_enable_compilation_cache", False)
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_teardown(item, nextitem):
+    """After each test: a worker that holds 40 % of the process's memory-map limit drops JAX's compiled
+    programs (jturbo.program_memory). XLA:CPU maps every kernel of a compiled program separately; an xdist
+    worker that ran a few hundred tests reached Linux's 65 530 mappings and died in XLA (segfault or abort
+    while compiling, docs/notes/2026-12-22-xla-crash.md)."""
+    release_if_near_limit(0.4)
 
 
 @pytest.fixture(scope="session")
@@ -42,18 +44,8 @@ def gt35v_path() -> Path:
     return CANONICAL / "gt35v_compressor.csv"
 
 
-#: set in the environment of the fresh interpreter tests/test_fresh_process.py starts for ``fresh_process`` tests
-FRESH_PROCESS_ENV = "JTURBO_TEST_FRESH_PROCESS"
-
-
 def pytest_collection_modifyitems(items):
-    """A ``fresh_process`` test is skipped here and run by tests/test_fresh_process.py in a new interpreter
-    (when that variable is set, it runs). A test parametrised with a data file left out of the repository for
-    its licence skips, naming why."""
-    if os.environ.get(FRESH_PROCESS_ENV) != "1":
-        for item in items:
-            if item.get_closest_marker("fresh_process"):
-                item.add_marker(pytest.mark.skip(reason="runs in a fresh interpreter: tests/test_fresh_process.py"))
+    """A test parametrised with a data file left out of the repository for its licence skips, naming why."""
     if not EXCLUDED:
         return
     for item in items:

@@ -36,6 +36,7 @@ from jturbo.fitting.batch import BatchSolver
 from jturbo.fitting.kernel import _shape_key, run
 from jturbo.fitting.options import LEGACY_KEYWORDS, SolverOptions, resolve_options
 from jturbo.padding import pad_to
+from jturbo.program_memory import release_if_near_limit
 from jturbo.fitting.problem import FitInputError, _is_numeric_leaf
 from jturbo.runtime import cache_location, enable_cache
 
@@ -288,6 +289,7 @@ def solve_shard(job: dict) -> dict:
     process), ``"hit"`` (loaded from the disk cache), ``"miss"`` (compiled and written) or ``"off"``.
     """
     configure_worker(job.get("cache_dir"), job.get("min_compile_time_s", 0.0))
+    release_if_near_limit()  # a pool worker lives for many shards (jturbo.program_memory)
     t0 = time.perf_counter()
     solver = make_solver(
         job_residual(job), job["params0"], weights=job["weights"], data_in_axes=job["data_in_axes"], **job["solver_kw"]

@@ -24,6 +24,7 @@ from jturbo.family import AbstractFamily
 from jturbo.lab import judge
 from jturbo.lab.protocols import POINT_PROTOCOLS, Plan, Split, plans as make_plans, resolve_protocols
 from jturbo.maps import AbstractMap
+from jturbo.program_memory import release_if_near_limit
 from jturbo.resources import InsufficientMemoryError, check_fit_memory
 
 METRIC_KEYS = ("family", "protocol", "output", "mean_pct", "std_pct", "rms_pct", "max_pct", "n")
@@ -576,6 +577,7 @@ def compare_in_process(m: AbstractMap, families="all", protocols="all", *, direc
     try:
         with reuse_fits():  # equal training sets (drop_lowest = loso of the lowest line, ...) fitted once
             for entry in entries:
+                release_if_near_limit()  # a long comparison must not reach the process's memory-map limit
                 bar.set_postfix_str(f"{entry.name}: fitting {len(splits)} splits")
                 run = _run_family(entry, m, splits, direction, batch, physics_weight)
                 if "in_map" in run.folds and "physics" in plan_map:

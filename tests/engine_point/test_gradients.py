@@ -61,7 +61,6 @@ def _check(model, base: Controls, speeds, steps: dict):
         assert np.all(err < 1e-4), (name, ad, fd, err)
 
 
-@pytest.mark.fresh_process
 def test_vgt_diesel_gradients_match_finite_differences():
     m = es.vgt_diesel_model()
     base = Controls(fuel_mg=np.array([100.63, 60.0, 80.0]), timing_deg=np.array([-8.0, -6.0, -10.0]),

@@ -25,7 +25,6 @@ from jturbo.engine.inputs import CycleConfig
 from jturbo.engine.multizone_cylinder import MultiZoneDiesel
 from jturbo.engine.operating_point import OperatingPointModel
 
-pytestmark = pytest.mark.fresh_process
 
 OUTPUTS = ("bsfc_g_kWh", "torque_Nm", "boost_Pa", "T_turbine_out_K")
 FUEL, SOI, SPEED = 100.63, -8.0, 1500.0
