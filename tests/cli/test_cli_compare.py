@@ -18,6 +18,7 @@ from testpaths import CANONICAL, REPO
 
 from jturbo.cli import _COMMANDS, main
 from jturbo.compressor import family_names
+from jturbo.lab import judge
 from jturbo.lab.calibration import band_outputs
 from jturbo.lab.protocols import POINT_PROTOCOLS, PROTOCOLS
 
@@ -26,6 +27,19 @@ METRIC_KEYS = ["family", "protocol", "output", "mean_pct", "std_pct", "rms_pct",
 SANITY_KEYS = ["family", "check", "value", "passed", "status", "message"]
 GT35V = CANONICAL / "gt35v_compressor.csv"
 CACHE = REPO / ".pytest_cache" / "jturbo-jax"
+#: the measured results of the acceptance run, with their bounds (tools/expected_compare.py writes it)
+EXPECTED = REPO / "tests" / "expected" / "compare_gt35v.json"
+
+#: in-map rows that are not ``ok`` on GT35V, each for a named reason (every other in-map row is ``ok``)
+IN_MAP_NOT_OK = {
+    **{(f, "mass_flow"): "the family has no Model I" for f in ("mueller", "mlp", "mls", "hybrid")},
+    ("mlp_model1", "pressure_ratio"): "the family has no Model II",
+    ("mlp_model1", "efficiency"): "the family does not predict efficiency",
+    **{("mlp_model1", o): "bands are stated on pressure ratio" for o in band_outputs()},
+}
+#: fits that stop without convergence on GT35V, with the protocols they belong to (every other fit converges):
+#: zslm's Model I fit without the lowest speed line (drop_lowest; also the lowest line's loso fold)
+NOT_CONVERGED = {("zslm", "drop_lowest"), ("zslm", "loso")}
 
 
 def run_cli(argv):
@@ -102,6 +116,98 @@ def test_every_registered_family_under_every_protocol(full):
           and r["output"] == "pressure_ratio"]
     assert dl and all(r["n"] == 7 for r in dl)  # the 50.4 krpm line
     assert d["map"]["n_points"] == 51 and d["out"] == str(out)
+
+
+def expected():
+    return json.loads(EXPECTED.read_text())
+
+
+def mismatches(d: dict, e: dict) -> list[str]:
+    """Every difference between a ``compare --json`` result ``d`` and the results file ``e`` (the bound rule
+    is ``e["rule"]``): rows missing or new, status, convergence, n, numbers outside their bounds."""
+    def key(r):
+        return r["family"], r["protocol"], r["output"]
+
+    got = {key(r): r for r in d["metrics"]}
+    want = {key(r): r for r in e["metrics"]}
+    bad = [f"missing row {k}" for k in sorted(want.keys() - got.keys())]
+    bad += [f"row {k} is not in {EXPECTED.name}" for k in sorted(got.keys() - want.keys())]
+    for k in sorted(want.keys() & got.keys()):
+        g, w = got[k], want[k]
+        for f in ("status", "converged", "n"):
+            if g[f] != w[f]:
+                bad.append(f"{k}: {f} {g[f]!r}, expected {w[f]!r}")
+        if "bound" in w:
+            v = g["rms_pct"] if "rms_pct" in w else g["value"]
+            lo, hi = w["bound"]
+            if v is None or not lo <= v <= hi:
+                bad.append(f"{k}: {'rms_pct' if 'rms_pct' in w else 'value'} {v!r} outside [{lo:.4g}, {hi:.4g}] "
+                           f"(measured {w.get('rms_pct', w.get('value')):.4g})")
+    return bad
+
+
+def test_the_results_file_is_the_one_of_this_map_and_registry():
+    e = expected()
+    assert "rule" in e and "1.2 x" in e["rule"]
+    assert e["families"] == sorted(family_names()) and e["map"] == {"n_points": 51, "n_speed_lines": 7}
+    bounded = [r for r in e["metrics"] if "bound" in r]
+    assert len(bounded) > 300  # every ok row of 10 families x 5 point protocols carries a bound
+    for r in bounded:
+        v = r.get("rms_pct", r.get("value"))
+        assert r["status"] == "ok" and r["bound"][0] <= v <= r["bound"][1], r
+        if "rms_pct" in r:  # the rule: [0.5, 1.2] x measured
+            assert r["bound"] == pytest.approx([0.5 * v, 1.2 * v], rel=1e-12)
+    assert not any("bound" in r for r in e["metrics"] if r["status"] != "ok")
+
+
+def test_every_number_status_and_convergence_as_measured(full):
+    """Every metrics row of the acceptance run against tests/expected/compare_gt35v.json: the same rows,
+    statuses, convergence flags and point counts; every ``ok`` RMS (and band number) within its bound."""
+    _, d, _ = full
+    bad = mismatches(d, expected())
+    assert not bad, f"{len(bad)} difference(s) from {EXPECTED.name} (rule: {expected()['rule']}):\n" + \
+        "\n".join(bad[:60])
+
+
+def test_every_family_is_ok_in_map_and_converges_but_the_named_ones(full):
+    _, d, _ = full
+    for r in d["metrics"]:
+        if r["protocol"] == "in_map":
+            k = (r["family"], r["output"])
+            if k in IN_MAP_NOT_OK:
+                assert r["status"] == "not_applicable" and IN_MAP_NOT_OK[k] in r["message"], r
+            else:
+                assert r["status"] == "ok", r
+        if r["output"] in judge.OUTPUTS and r["status"] != "not_applicable":
+            assert r["converged"] is ((r["family"], r["protocol"]) not in NOT_CONVERGED), r
+    assert d["failures"] == [] and expected()["failures"] == []
+
+
+def test_sanity_flags_as_measured(full):
+    """Which physics checks pass and which fail, per family (spec 08 §8.3): on GT35V every grey-box family
+    passes all; ``mlp`` crosses speed lines; ``mlp_model1`` folds, leaves the flow bounds, crosses lines and
+    misses zero flow at standstill."""
+    _, d, _ = full
+    got = {(r["family"], r["check"]): (r["passed"], r["status"]) for r in d["sanity"]}
+    want = {(r["family"], r["check"]): (r["passed"], r["status"]) for r in expected()["sanity"]}
+    assert got == want
+    failed = {k for k, (passed, _) in got.items() if passed is False}
+    assert failed == {("mlp", "speed_line_crossings"), ("mlp_model1", "zero_flow_zero_speed"),
+                      ("mlp_model1", "stable_branch_monotone"), ("mlp_model1", "line_fold"),
+                      ("mlp_model1", "speed_line_crossings"), ("mlp_model1", "choke_flow_monotone"),
+                      ("mlp_model1", "flow_bounded")}
+
+
+def test_ranking_order_on_gt35v(full):
+    _, d, _ = full
+    rk = d["ranking"]
+    want = expected()["ranking"]
+    assert [(r["family"], r["status"]) for r in rk] == [(r["family"], r["status"]) for r in want]
+    assert [r["family"] for r in rk] == ["mlp", "ellipse", "mls", "hybrid", "zslm", "mueller", "mlp_model1",
+                                         "canova", "jensen_kristensen", "canova_staged"]
+    for g, w in zip(rk, want):
+        if "bound" in w:
+            assert w["bound"][0] <= g["score"] <= w["bound"][1], (g, w)
 
 
 def test_json_keys_are_stable(full):
