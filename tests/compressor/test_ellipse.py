@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import every_map
 from testpaths import CANONICAL, COMPRESSOR_MAPS
 
 from jturbo.compressor import CompressorFit, FamilyError, get_family
@@ -211,10 +212,15 @@ def test_gt35v_extrapolation_is_physical(gt35v, gt35v_fit, speed_min):
 
 # ---- every canonical compressor map ------------------------------------------------------------------
 def test_every_canonical_compressor_map():
+    """Every one of the 18 canonical maps (the list asserted by name): finite predictions, the convergence
+    and the in-map errors against tests/expected/every_map_compressor.json (ceiling 1.2 x measured; the
+    maps the fit does not converge on are named there, with the stage)."""
     fam = get_family("ellipse")
+    names = every_map.map_names()
     lines = ["", "ellipse (Model II, orthogonal-distance fit) on the canonical compressor maps:",
              f"{'map':52s} {'conv':5s} {'Pi mean':>8s} {'std':>7s} {'rms':>7s} {'max':>8s} {'eta rms':>8s} "
              f"{'eta max':>8s}  nominal"]
+    rows = {}
     for path in COMPRESSOR_MAPS:
         m = read_map(path)
         fit = fam.fit(m)
@@ -236,4 +242,8 @@ def test_every_canonical_compressor_map():
         if m.meta.diameter_m is None:
             assert "radius_m" in fit.nominal and any("nominal" in n for n in fit.notes)
         lines.append(row + "  " + ",".join(fit.nominal))
+        rows[path.stem] = every_map.fit_row(fit, m, "pressure_ratio")
     print("\n".join(lines))
+    assert list(rows) == names
+    bad = every_map.mismatches("ellipse", rows)
+    assert not bad, "\n".join(bad)

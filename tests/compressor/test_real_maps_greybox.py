@@ -7,6 +7,7 @@ import pytest
 
 import greybox_cache as cache
 import greybox_checks as checks
+import every_map
 from testpaths import COMPRESSOR_MAPS
 from jturbo.api import in_map_metrics
 from jturbo.compressor import scales as sc
@@ -35,8 +36,11 @@ def test_gt35v_accuracy_of_the_joint_rational_families(family):
 
 
 def test_every_canonical_compressor_map_with_every_family(tmp_path):
-    """No NaN anywhere, nominal scales reported where the map lacks them; the table is written to a file
-    and printed (shown with ``pytest -s``)."""
+    """No NaN anywhere, nominal scales reported where the map lacks them; every one of the 18 canonical maps
+    (the list asserted by name) with every grey-box family: convergence and in-map errors against
+    tests/expected/every_map_compressor.json (ceiling 1.2 x measured; the fits that do not converge are
+    named there). The table is written to a file and printed (shown with ``pytest -s``)."""
+    names = every_map.map_names()
     rows = accuracy_rows(COMPRESSOR_MAPS, FAMILIES)
     text = markdown_table(rows)
     out = tmp_path / "greybox_accuracy.md"
@@ -52,6 +56,12 @@ def test_every_canonical_compressor_map_with_every_family(tmp_path):
     assert all(any("nominal scales" in n for n in r["notes"]) for r in gas_turbine)
     gt35 = [r for r in rows if r["map"] == "gt35v_compressor"]
     assert all(r["nominal"] == [] for r in gt35)
+    bad = []
+    for fam in FAMILIES:
+        per = {r["map"]: every_map.accuracy_table_row(r) for r in rows if r["family"] == fam}
+        assert list(per) == names, fam
+        bad += every_map.mismatches(fam, per)
+    assert not bad, "\n".join(bad)
 
 
 @pytest.fixture(scope="module")

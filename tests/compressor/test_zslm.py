@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import every_map
 from testpaths import CANONICAL, COMPRESSOR_MAPS
 
 from jturbo.compressor import CompressorFit, FamilyError, get_family
@@ -186,7 +187,12 @@ def test_gt35v_extrapolation_is_physical(gt35v, gt35v_fit_i, speed_min):
 
 # ---- every canonical compressor map ------------------------------------------------------------------
 def test_every_canonical_compressor_map():
+    """Every one of the 18 canonical maps (the list asserted by name): finite predictions, the convergence
+    and the in-map errors of the Model I fit against tests/expected/every_map_compressor.json (ceiling
+    1.2 x measured; the maps the fit does not converge on are named there, with the stage)."""
     fam = get_family("zslm")
+    names = every_map.map_names()
+    rows = {}
     lines = ["", "zslm (Model I: flow error) on the canonical compressor maps:",
              f"{'map':52s} {'conv':5s} {'m mean':>8s} {'std':>7s} {'rms':>7s} {'max':>8s} {'eta rms':>8s}  nominal"]
     for path in COMPRESSOR_MAPS:
@@ -208,7 +214,11 @@ def test_every_canonical_compressor_map():
         if m.meta.diameter_m is None:
             assert "radius_m" in fit.nominal and any("nominal" in n for n in fit.notes)
         lines.append(row + "  " + ",".join(fit.nominal))
+        rows[path.stem] = every_map.fit_row(fit, m, "mass_flow")
     print("\n".join(lines))
+    assert list(rows) == names
+    bad = every_map.mismatches("zslm", rows)
+    assert not bad, "\n".join(bad)
 
 
 def test_truth_fit_predictions_match_the_kernels():

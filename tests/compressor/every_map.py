@@ -1,0 +1,104 @@
+"""The every-canonical-map tests' measured results: rows per (family, map), the results file, the check.
+
+``tests/expected/every_map_compressor.json`` (written by ``tools/expected_every_map.py``, which runs the
+same fits as the tests) holds, per family and canonical compressor map, whether the fit converged (and
+which fit stages did not), the in-map RMS error of its own output (``ratio_rms_pct``: pressure ratio for
+Model II fits, flow for zslm's Model I fit, relative [%]) and of efficiency (``eff_rms_pts``, percentage
+points, points with a measured efficiency > 0), each with its ceiling. The rule (``RULE``): ceiling =
+1.2 x measured, so a 20 % regression on any one map fails, and tuning a family to GT35V shows up on the
+other 17 maps. A test module (ellipse, zslm, the grey-box table) computes its rows from the fits it runs
+anyway and calls :func:`mismatches`.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from testpaths import COMPRESSOR_MAPS, COMPRESSOR_NAMES, REPO
+
+EXPECTED = REPO / "tests" / "expected" / "every_map_compressor.json"
+CEILING = 1.2
+RULE = (f"per (family, map): converged (and the stages that did not) as measured; ratio_rms_pct and "
+        f"eff_rms_pts <= {CEILING} x the measured value (fails on a 20 % regression on any map)")
+#: the canonical compressor maps, by file name: an every-map test visits exactly these (never none)
+EXPECTED_MAPS = (
+    "eckardt_impeller_A_pressure_ratio", "eckardt_impeller_O_pressure_ratio", "gspy_radcomp10_compressor",
+    "gt35v_compressor", "nasa_hecc_vaned_diffuser_12mil", "nasa_hecc_vaneless_baseline_metal_inlet_12mil",
+    "nasa_hecc_vaneless_transition_duct_TD00_12mil", "nasa_hecc_vaneless_transition_duct_TD00_12mil_CLSDP0",
+    "nasa_hecc_vaneless_transition_duct_TD01_12mil", "npss_axi3_2_compressor", "npss_axi5_compressor",
+    "npss_hbtf_fan_compressor", "npss_hbtf_hpc_compressor", "npss_hbtf_lpc_compressor",
+    "npss_n3ref_fan_compressor", "npss_n3ref_hpc_compressor", "npss_n3ref_lpc_compressor",
+    "npss_ncp01_compressor",
+)
+
+
+def map_names() -> list[str]:
+    """The canonical compressor maps' stems, asserted equal to :data:`EXPECTED_MAPS` (18, none missing)."""
+    names = [p.stem for p in COMPRESSOR_MAPS]
+    assert len(names) == 18 and tuple(names) == EXPECTED_MAPS == tuple(sorted(n[:-4] for n in COMPRESSOR_NAMES)), names
+    return names
+
+
+def _rms(e) -> float:
+    e = np.asarray(e, float)
+    return float(np.sqrt(np.mean(e**2)))
+
+
+def stages_not_converged(fit) -> list[str]:
+    return sorted(k for k, r in fit.results.items() if not bool(np.all(r.converged)))
+
+
+def fit_row(fit, m, output: str) -> dict:
+    """Row of one fit on its map: ``output`` ``"pressure_ratio"`` (Model II error) or ``"mass_flow"``."""
+    if output == "pressure_ratio":
+        e = (np.asarray(fit.predict_pressure_ratio(m.speed, m.mass_flow)) / m.pressure_ratio - 1.0) * 100.0
+    else:
+        e = (np.asarray(fit.predict_mass_flow(m.speed, m.pressure_ratio)) / m.mass_flow - 1.0) * 100.0
+    row = {"converged": bool(fit.converged), "not_converged": stages_not_converged(fit),
+           "ratio_output": output, "ratio_rms_pct": _rms(e), "eff_rms_pts": None}
+    if m.efficiency is not None and fit.has_efficiency:
+        ok = np.asarray(m.efficiency) > 0
+        eta = np.asarray(fit.predict_efficiency(m.speed, m.mass_flow))
+        row["eff_rms_pts"] = _rms((eta - m.efficiency)[ok] * 100.0)
+    return row
+
+
+def accuracy_table_row(r: dict) -> dict:
+    """Row from a :func:`jturbo.lab.accuracy_table.accuracy_row` dictionary (the grey-box table)."""
+    return {"converged": bool(r["converged"]), "ratio_output": r["ratio_output"],
+            "ratio_rms_pct": float(r["ratio_rms_pct"]),
+            "eff_rms_pts": None if r["eff_rms_pts"] is None else float(r["eff_rms_pts"])}
+
+
+def expected_entry(row: dict) -> dict:
+    e = dict(row)
+    e["ratio_ceiling"] = CEILING * row["ratio_rms_pct"]
+    e["eff_ceiling"] = None if row["eff_rms_pts"] is None else CEILING * row["eff_rms_pts"]
+    return e
+
+
+def load() -> dict:
+    return json.loads(EXPECTED.read_text())
+
+
+def mismatches(family: str, rows: dict[str, dict]) -> list[str]:
+    """Differences of ``rows`` ({map stem: row}) of ``family`` from the results file: maps missing or new,
+    convergence, errors above their ceilings."""
+    want = load()["families"][family]
+    bad = [f"{family}: no row for map {k}" for k in sorted(want.keys() - rows.keys())]
+    bad += [f"{family}: map {k} is not in {EXPECTED.name}" for k in sorted(rows.keys() - want.keys())]
+    for k in sorted(want.keys() & rows.keys()):
+        g, w = rows[k], want[k]
+        for f in ("converged", "not_converged", "ratio_output"):
+            if f in w and g.get(f) != w[f]:
+                bad.append(f"{family} / {k}: {f} {g.get(f)!r}, expected {w[f]!r}")
+        if not (np.isfinite(g["ratio_rms_pct"]) and g["ratio_rms_pct"] <= w["ratio_ceiling"]):
+            bad.append(f"{family} / {k}: {g['ratio_output']} RMS {g['ratio_rms_pct']:.4g} % > ceiling "
+                       f"{w['ratio_ceiling']:.4g} (measured {w['ratio_rms_pct']:.4g})")
+        if (g["eff_rms_pts"] is None) != (w["eff_rms_pts"] is None):
+            bad.append(f"{family} / {k}: efficiency RMS {g['eff_rms_pts']!r}, expected {w['eff_rms_pts']!r}")
+        elif w["eff_rms_pts"] is not None and not (np.isfinite(g["eff_rms_pts"]) and g["eff_rms_pts"] <= w["eff_ceiling"]):
+            bad.append(f"{family} / {k}: efficiency RMS {g['eff_rms_pts']:.4g} points > ceiling "
+                       f"{w['eff_ceiling']:.4g} (measured {w['eff_rms_pts']:.4g})")
+    return bad

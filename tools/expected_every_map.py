@@ -1,0 +1,98 @@
+"""Write the every-canonical-map results file ``tests/expected/every_map_compressor.json``.
+
+    python tools/expected_every_map.py              # ~1 min: the fits of the every-map tests, then the file
+    python tools/expected_every_map.py --out F
+
+It runs exactly the fits that the every-map tests run — ``ellipse`` (Model II) and ``zslm`` (Model I) on
+each of the 18 canonical compressor maps, and the grey-box table of ``canova``, ``canova_staged``,
+``jensen_kristensen`` and ``mueller`` (:func:`jturbo.lab.accuracy_table.accuracy_rows`, Model II) — and
+records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
+definitions: ``tests/compressor/every_map.py``). Regenerate it only when a change of the numbers is
+intended; the script prints which rows changed against the file it replaces, for review.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "compressor")]
+
+import every_map  # noqa: E402  (the tests' row definitions)
+from testpaths import COMPRESSOR_MAPS  # noqa: E402
+
+GREYBOX = ("canova", "canova_staged", "jensen_kristensen", "mueller")
+
+
+def measure() -> dict[str, dict[str, dict]]:
+    from jturbo.compressor import get_family
+    from jturbo.io import read_map
+    from jturbo.lab.accuracy_table import accuracy_rows
+
+    every_map.map_names()
+    out: dict[str, dict[str, dict]] = {"ellipse": {}, "zslm": {}}
+    for path in COMPRESSOR_MAPS:
+        m = read_map(path)
+        out["ellipse"][path.stem] = every_map.fit_row(get_family("ellipse").fit(m), m, "pressure_ratio")
+        out["zslm"][path.stem] = every_map.fit_row(get_family("zslm").fit(m, "I"), m, "mass_flow")
+        print(f"{path.stem}: ellipse, zslm", file=sys.stderr)
+    for r in accuracy_rows(COMPRESSOR_MAPS, GREYBOX):
+        if r.get("error"):
+            raise RuntimeError(f"{r['family']} on {r['map']}: {r['error']}")
+        out.setdefault(r["family"], {})[r["map"]] = every_map.accuracy_table_row(r)
+    return out
+
+
+def changes(old: dict, new: dict) -> list[str]:
+    lines = []
+    for fam in sorted(old.get("families", {}).keys() | new["families"].keys()):
+        a, b = old.get("families", {}).get(fam, {}), new["families"].get(fam, {})
+        for k in sorted(a.keys() | b.keys()):
+            ra, rb = a.get(k), b.get(k)
+            if ra is None or rb is None:
+                lines.append(f"{fam} / {k}: {'new' if ra is None else 'removed'}")
+                continue
+            for f in ("converged", "not_converged", "ratio_rms_pct", "eff_rms_pts"):
+                va, vb = ra.get(f), rb.get(f)
+                if isinstance(va, float) and isinstance(vb, float):
+                    if abs(vb - va) > 1e-9 * max(1.0, abs(va)):
+                        lines.append(f"{fam} / {k}: {f} {va:.5g} -> {vb:.5g} ({100 * (vb / va - 1):+.1f} %)")
+                elif va != vb:
+                    lines.append(f"{fam} / {k}: {f} {va!r} -> {vb!r}")
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(every_map.EXPECTED), help="results file (default: %(default)s)")
+    a = ap.parse_args(argv)
+    rows = measure()
+    new = {"rule": every_map.RULE,
+           "made_by": "tools/expected_every_map.py (the fits of the every-map tests; float64, CPU)",
+           "maps": list(every_map.EXPECTED_MAPS),
+           "families": {fam: {k: every_map.expected_entry(r) for k, r in per.items()} for fam, per in rows.items()}}
+    out = Path(a.out)
+    for fam, per in new["families"].items():
+        bad = [k for k, r in per.items() if not r["converged"]]
+        print(f"{fam}: {len(per)} maps, not converged on {len(bad)}: {', '.join(bad) or '-'}")
+    if out.is_file():
+        diff = changes(json.loads(out.read_text()), new)
+        print(f"{len(diff)} change(s) against {out}:" + "".join(f"\n  {line}" for line in diff))
+    lines = ["{", f' "rule": {json.dumps(new["rule"])},', f' "made_by": {json.dumps(new["made_by"])},',
+             f' "maps": {json.dumps(new["maps"])},', ' "families": {']
+    fams = list(new["families"].items())
+    for i, (fam, per) in enumerate(fams):
+        items = ",\n".join(f"   {json.dumps(k)}: {json.dumps(r)}" for k, r in per.items())
+        lines.append(f"  {json.dumps(fam)}: {{\n{items}\n  }}" + ("," if i < len(fams) - 1 else ""))
+    lines += [" }", "}"]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    print(f"written: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
