@@ -1,7 +1,7 @@
-"""The one calibration of the multi-zone cycle to the shared hd_diesel trace, shared by the test modules that
-need it: tests/engine/test_calibrate.py (acceptance 6, the fit's improvement, the synthetic recovery started
-from it) and tests/cli/test_cli_cycle.py (the ``--calibrate`` output). It is the most expensive computation of
-those modules (20 Levenberg-Marquardt steps, each a forward-mode Jacobian through the whole cycle), so it runs
+"""The one calibration of the multi-zone cycle to the shared hd_diesel trace, used by
+tests/engine/test_calibrate.py (acceptance 6, the measured numbers, the fit's improvement, the synthetic
+recovery started from it, the ``--calibrate`` output; all in that one module, so that one test process of
+``--dist loadfile`` makes it). It is the most expensive computation of the suite (20 Levenberg-Marquardt steps, each a forward-mode Jacobian through the whole cycle), so it runs
 once per test process (``functools.lru_cache``), through the CLI:
 
     jturbo cycle engine.csv --calibrate pressure_trace.csv --max-steps 20 --out DIR --json

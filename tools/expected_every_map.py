@@ -5,7 +5,8 @@
 
 It runs exactly the fits that the every-map tests run — ``ellipse`` (Model II) and ``zslm`` (Model I) on
 each of the 18 canonical compressor maps, and the grey-box table of ``canova``, ``canova_staged``,
-``jensen_kristensen`` and ``mueller`` (:func:`jturbo.lab.accuracy_table.accuracy_rows`, Model II) — and
+``jensen_kristensen`` and ``mueller`` (:func:`jturbo.lab.accuracy_table.accuracy_rows`, Model II), and the
+data-driven ``mls`` and ``hybrid`` (``every_map.data_driven_rows``, Model II) — and
 records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
 definitions: ``tests/compressor/every_map.py``). Regenerate it only when a change of the numbers is
 intended; the script prints which rows changed against the file it replaces, for review.
@@ -43,6 +44,7 @@ def measure() -> dict[str, dict[str, dict]]:
         if r.get("error"):
             raise RuntimeError(f"{r['family']} on {r['map']}: {r['error']}")
         out.setdefault(r["family"], {})[r["map"]] = every_map.accuracy_table_row(r)
+    out.update(every_map.data_driven_rows())
     return out
 
 
@@ -69,12 +71,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(every_map.EXPECTED), help="results file (default: %(default)s)")
     a = ap.parse_args(argv)
-    rows = measure()
+    write_results(measure(), Path(a.out))
+    return 0
+
+
+def write_results(rows: dict[str, dict[str, dict]], out: Path) -> None:
+    """Write the results file ``out`` from the measured rows ({family: {map: row}}), printing what changed."""
     new = {"rule": every_map.RULE,
            "made_by": "tools/expected_every_map.py (the fits of the every-map tests; float64, CPU)",
            "maps": list(every_map.EXPECTED_MAPS),
            "families": {fam: {k: every_map.expected_entry(r) for k, r in per.items()} for fam, per in rows.items()}}
-    out = Path(a.out)
     for fam, per in new["families"].items():
         bad = [k for k, r in per.items() if not r["converged"]]
         print(f"{fam}: {len(per)} maps, not converged on {len(bad)}: {', '.join(bad) or '-'}")
@@ -91,7 +97,6 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     print(f"written: {out}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -108,7 +108,8 @@ def test_uncompensated_voltage_drop_moves_the_wastegate_as_in_the_thesis(compens
 
 def test_compensator_holds_position_within_one_percent(compensator):
     c = compensator
-    assert c["shift_compensated_pct_stroke"] < 1.0
+    # measured 0.528 % of stroke (10.99 % without); bound 1.2 x measured, so a 20 % regression fails
+    assert c["shift_compensated_pct_stroke"] < 0.64
     assert c["shift_compensated_mm"] < 0.1 * c["shift_uncompensated_mm"]
     # after the transient (the 80 Hz sampling of a 20 ms voltage ramp) the position is unchanged
     t = c["t"]
@@ -141,19 +142,40 @@ def step_run(design):
 def test_boost_steps_track_with_small_over_and_undershoot(step_run):
     res, metrics = step_run
     assert len(metrics) == 3
+    # measured (with the reference model): overshoot 0.276 / 0.109 / 0.213 kPa, no undershoot, settle error
+    # 0.155 / 0.094 / 0.142 kPa; bounds 1.2 x the largest (the thesis on the engine: undershoot <= 5 kPa,
+    # overshoot <= 1 kPa on decreasing steps)
     for m in metrics:
-        assert m.undershoot_kPa <= 5.0, m
-        assert m.settle_error_kPa < 0.5, m
-        if m.r1 < m.r0:
-            assert m.overshoot_kPa <= 1.0, m  # thesis: largest overshoot 1 kPa on decreasing steps
-        else:
-            assert m.overshoot_kPa <= 5.0, m
+        assert m.undershoot_kPa <= 0.05, m
+        assert m.settle_error_kPa < 0.19, m
+        assert m.overshoot_kPa <= 0.34, m
     # and it is fast: 90 % of each step within 1.5 s
     for m in metrics:
         k0 = int(round(m.t_step * C.CONTROL_RATE_HZ))
         e = np.sign(m.r1 - m.r0) * (res.p_boost[k0:] - m.r1)
         k90 = int(np.flatnonzero(e >= -0.1 * abs(m.r1 - m.r0))[0])
         assert k90 / C.CONTROL_RATE_HZ < 1.5
+
+
+def test_step_metrics_on_hand_made_signals():
+    """Overshoot, undershoot and settle error of signals whose values are known by construction."""
+    ref, idx = CL.step_reference([100.0, 200.0, 150.0], 1.0, h=0.01)
+    assert idx == [100, 200] and ref.size == 300
+    p = np.full(300, 100.0)
+    p[110:120] = 203.0  # up step: reaches 200 at k = 110, overshoots by 3 kPa ...
+    p[120:200] = 199.0  # ... then falls back 1 kPa short and settles there
+    p[200:300] = 160.0  # down step to 150: never reached, 10 kPa short at the end
+    z = np.zeros(300)
+    res = CL.LoopResult(np.arange(300) * 0.01, ref, p, p, z, z, z, z, z, z, z, ref)
+    up, down = CL.step_metrics(res, idx)
+    assert (up.t_step, up.r0, up.r1) == (1.0, 100.0, 200.0)
+    assert (up.overshoot_kPa, up.undershoot_kPa, up.settle_error_kPa) == (3.0, 1.0, 1.0)
+    assert (down.t_step, down.r0, down.r1) == (2.0, 200.0, 150.0)
+    assert (down.overshoot_kPa, down.undershoot_kPa, down.settle_error_kPa) == (0.0, 10.0, 10.0)
+    p2 = p.copy()
+    p2[200:210], p2[210:300] = 147.5, 150.0  # down step overshoots by 2.5 kPa, then exact
+    down2 = CL.step_metrics(res._replace(p_boost=p2), idx)[1]
+    assert (down2.overshoot_kPa, down2.undershoot_kPa, down2.settle_error_kPa) == (2.5, 0.0, 0.0)
 
 
 def test_voltage_disturbance_rejected_with_compensator(design):
@@ -165,9 +187,11 @@ def test_voltage_disturbance_rejected_with_compensator(design):
     w = runs[True].t >= 3.0
     err_c = np.mean(np.abs(runs[True].p_boost[w] - 200.0))
     err_u = np.mean(np.abs(runs[False].p_boost[w] - 200.0))
-    assert err_c <= 1.0  # thesis: mean error 1 kPa (0.8 %) on the engine
-    assert err_u > 2.0 * err_c  # the PID alone rejects it much worse
-    assert np.max(np.abs(runs[True].p_boost[w] - 200.0)) < 3.0
+    # measured: mean error 0.062 kPa with the compensator (thesis on the engine: 1 kPa, 0.8 %), 3.56 kPa
+    # without, largest 0.415 kPa; bounds 1.2 x measured (the uncompensated error: at least 0.8 x)
+    assert err_c <= 0.075
+    assert err_u > 2.85 and err_u > 20.0 * err_c  # the PID alone rejects it much worse
+    assert np.max(np.abs(runs[True].p_boost[w] - 200.0)) < 0.5
 
 
 def test_control_structure_figure_marks_the_reference_model_as_an_addition():

@@ -17,11 +17,13 @@ def test_notebook_actuator_executes():
     text = run.text
     assert "synthetic" in text
     assert run.n_images >= 3
-    # the printed numbers are the model's, within the ranges the tests elsewhere assert
+    # the printed numbers of docs/identification.md: the 13.9 -> 11.1 V drop moves the position 11.2 % of
+    # stroke without and 0.55 % with the compensator (bounds: 20 % either way / 1.2 x); the residual equals
+    # the 100 Pa sensor noise; the FOPDT of the loop
     unc = float(re.search(r"uncompensated: position shift ([\d.]+) %", text).group(1))
     comp = float(re.search(r"compensated:   position shift ([\d.]+) %", text).group(1))
-    assert 8.0 < unc < 14.0 and comp < 1.0
+    assert 0.8 * 11.2 < unc < 1.2 * 11.2 and comp <= 1.2 * 0.55
     noise = float(re.search(r"chamber pressure std (\d+) Pa", text).group(1))
-    assert 80 <= noise <= 120
-    T = float(re.search(r"T = ([\d.]+) s, L", text).group(1))
-    assert 0.2 < T < 1.0
+    assert 90 <= noise <= 110
+    K, T, L = (float(x) for x in re.search(r"K_p = (-?[\d.]+) kPa/%, T = ([\d.]+) s, L = ([\d.]+) s", text).groups())
+    assert -1.2 * 3.73 < K < -0.8 * 3.73 and 0.8 * 0.442 < T < 1.2 * 0.442 and 0.8 * 0.097 < L < 1.2 * 0.097

@@ -1,5 +1,6 @@
 """``jturbo cycle`` (issue 20): bad input -> one-line error, exit 2, no output folder (acceptance 8); one
-prediction run with the output folder, the --json keys and the net IMEP of the ideal gas-exchange loop."""
+prediction run with the output folder, the --json keys and the net IMEP of the ideal gas-exchange loop.
+(``--calibrate``: tests/engine/test_calibrate.py, which makes the one calibration run.)"""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import json
 
 import numpy as np
 import pytest
-from cycle_fit import cli_calibration, run_cycle_cli
+from cycle_fit import run_cycle_cli
 from testpaths import ENGINE
 
 from jturbo.cli.cycle import JSON_KEYS
@@ -121,22 +122,3 @@ def test_existing_folder_is_not_overwritten(predicted, tmp_path):
     code, out, err = run_cli([ENGINE, "--soi", "-8", "--out", d])
     assert code == 2 and "jturbo: error:" in err
     assert (d / "keep.txt").read_text() == "x" and sorted(p.name for p in d.iterdir()) == ["keep.txt"]
-
-
-@pytest.mark.slow
-def test_calibrate_on_the_shared_trace():
-    """``--calibrate``: the shared engine file (no SOI, no injector) is enough; the calibration object has its
-    keys and meets acceptance 6; the CSV carries the pegged measured pressure; exit 0 iff converged.
-    (The run is shared with tests/engine/test_calibrate.py: tests/cycle_fit.py.)"""
-    run = cli_calibration()
-    code, obj, out = run.code, run.obj, run.out
-    assert code in (0, 1), run.stderr
-    c = obj["calibration"]
-    assert code == (0 if c["converged"] else 1)
-    assert set(c) == {"converged", "termination", "params", "std", "pressure_rmse_kPa", "pressure_rmse_pct_pmax",
-                      "p_max_error_pct", "ca50_error_deg", "imep_error_pct"}
-    assert c["pressure_rmse_pct_pmax"] <= 2.5 and abs(c["p_max_error_pct"]) <= 3.0
-    assert abs(c["ca50_error_deg"]) <= 1.5 and abs(c["imep_error_pct"]) <= 2.0
-    assert "soi (estimated by the calibration)" in obj["defaults_used"]
-    table = np.genfromtxt(out / "cycle.csv", delimiter=",", names=True)
-    assert "p_measured_pegged_bar" in table.dtype.names

@@ -28,7 +28,8 @@ def test_pressure_target_json_and_files(tmp_path, capsys):
     obj = json.loads(captured.out)
     assert tuple(obj) == JSON_KEYS
     assert obj["model"] == "double" and obj["target"] == "pressure"
-    assert obj["rmse_kPa"] <= 44.5 and obj["r2"] >= 0.9992
+    # measured 8.25 kPa, R2 0.99997 (docs/identification.md); bounds: 1.2 x the RMSE, 1 - R2 <= 1.7 x measured
+    assert obj["rmse_kPa"] <= 9.9 and obj["r2"] >= 0.99995
     assert obj["imep_net_bar"] is None  # a high-pressure-loop trace has no net IMEP
     assert 14.0 < obj["compression_ratio_eff"] < 18.0 and abs(obj["pegging_offset_bar"]) < 0.3
     assert {"theta_s", "delay", "duration_p", "extra", "n_p", "n_d", "beta", "a", "theta_s_d", "duration_d"} == set(obj["params"])

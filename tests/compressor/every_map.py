@@ -64,6 +64,28 @@ def fit_row(fit, m, output: str) -> dict:
     return row
 
 
+#: the data-driven families of the every-map test (tests/compressor/test_every_map_data_driven.py); the MLP
+#: families are not among them: their 384-start multistart costs ~10x an MLS fit per map (GT35V guards them)
+DATA_DRIVEN = ("mls", "hybrid")
+
+
+def data_driven_rows() -> dict[str, dict[str, dict]]:
+    """{family: {map stem: row}} of :data:`DATA_DRIVEN` (Model II, default options) on every canonical map.
+
+    Per map one reuse scope (:func:`jturbo.compressor.memo.reuse_fits`): hybrid takes the MLS fit made just
+    before (and fits its Canova member), as inside the lab."""
+    from jturbo.compressor import get_family, memo
+    from jturbo.io import read_map
+
+    out: dict[str, dict[str, dict]] = {f: {} for f in DATA_DRIVEN}
+    for path in COMPRESSOR_MAPS:
+        m = read_map(path)
+        with memo.reuse_fits():
+            for f in DATA_DRIVEN:
+                out[f][path.stem] = fit_row(memo.fit_once(get_family(f), m, "II"), m, "pressure_ratio")
+    return out
+
+
 def accuracy_table_row(r: dict) -> dict:
     """Row from a :func:`jturbo.lab.accuracy_table.accuracy_row` dictionary (the grey-box table)."""
     return {"converged": bool(r["converged"]), "ratio_output": r["ratio_output"],

@@ -192,8 +192,9 @@ def test_gt35v_accuracy(gt35v, gt35v_fit):
     rms, rms_e = float(np.sqrt(np.mean(e**2))), float(np.sqrt(np.mean(ee**2)))
     print(f"\nGT35V ellipse Model II: Pi error mean {e.mean():.3f} std {e.std():.3f} rms {rms:.3f} "
           f"max {np.abs(e).max():.3f} %; efficiency rms {rms_e:.2f} max {np.abs(ee).max():.2f} points")
-    assert rms <= 1.0
-    assert rms_e <= 2.0
+    # measured 0.505 % and 1.18 points (tests/expected/every_map_compressor.json); bounds 1.2 x measured
+    assert rms <= 0.61
+    assert rms_e <= 1.42
     # Model I on the stable branch (every GT35V point lies right of the fitted zero-slope line)
     q = fit.predict_mass_flow(m.speed, m.pressure_ratio)
     assert np.all(np.isfinite(q))

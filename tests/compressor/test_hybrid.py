@@ -108,9 +108,10 @@ def test_hard_switch_would_be_detected(hybrid_fit):
 
 def test_gt35v_in_map_and_sanity(gt35v, hybrid_fit):
     err = hybrid_fit.predict_pressure_ratio(gt35v.speed, gt35v.mass_flow) / gt35v.pressure_ratio - 1.0
-    assert float(np.sqrt(np.mean(err**2))) <= 0.01
+    # inside the map hybrid is its MLS member: measured 0.555 % and 0.705 points; bounds 1.2 x measured
+    assert float(np.sqrt(np.mean(err**2))) <= 0.0067
     eta = hybrid_fit.predict_efficiency(gt35v.speed, gt35v.mass_flow)
-    assert float(np.sqrt(np.mean((eta - gt35v.efficiency) ** 2))) <= 0.015
+    assert float(np.sqrt(np.mean((eta - gt35v.efficiency) ** 2))) <= 0.0085
     rows = {r["check"]: r for r in sanity_scores(hybrid_fit, gt35v, speed_min=20000.0)}
     failed = [c for c in REQUIRED if not rows[c]["passed"]]
     assert not failed, [rows[c]["message"] for c in failed]

@@ -223,9 +223,10 @@ def fit_physics(gt35v):
 def test_gt35v_in_map_accuracy(gt35v, fit_plain):
     """Thesis §2.4.1: about ±1 % inside the map (pressure ratio); efficiency within 1.5 points RMS."""
     err = fit_plain.predict_pressure_ratio(gt35v.speed, gt35v.mass_flow) / gt35v.pressure_ratio - 1.0
-    assert rms(err) <= 0.01
+    # measured 0.555 % and 0.705 points (tests/expected/compare_gt35v.json, in_map); bounds 1.2 x measured
+    assert rms(err) <= 0.0067
     eta = fit_plain.predict_efficiency(gt35v.speed, gt35v.mass_flow)
-    assert rms(eta - gt35v.efficiency) <= 0.015
+    assert rms(eta - gt35v.efficiency) <= 0.0085
     assert fit_plain.converged
     assert not np.any(extrapolating(fit_plain, gt35v.speed, gt35v.mass_flow))
 

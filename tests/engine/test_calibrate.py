@@ -1,7 +1,7 @@
 """Calibration of the multi-zone cycle (issue 20, acceptance 6) on the real hd_diesel trace, and parameter
 recovery from a synthetic trace of the model itself (known truth). Both fits share one compiled program
 (same configuration and trace grid); the real-trace fit is the expensive part of this module and is made once
-per test process for this module and tests/cli/test_cli_cycle.py (tests/cycle_fit.py, through the CLI)."""
+(tests/cycle_fit.py, through the CLI, whose ``--calibrate`` output is checked here too)."""
 
 from __future__ import annotations
 
@@ -76,6 +76,12 @@ def test_acceptance_6_real_trace(real_fit):
     assert abs(m["p_max_error_pct"]) <= 3.0
     assert abs(m["ca50_error_deg"]) <= 1.5
     assert abs(m["imep_error_pct"]) <= 2.0
+    # the measured numbers of README / docs/engine_cycle.md: RMSE 0.51 % of p_max, p_max -1.36 %, CA50
+    # +0.29 deg, IMEP +0.005 %; bounds 1.2 x measured (IMEP: 0.05 %, a tenth of a tenth of its acceptance)
+    assert m["pressure_rmse_pct_pmax"] <= 0.62
+    assert abs(m["p_max_error_pct"]) <= 1.64
+    assert abs(m["ca50_error_deg"]) <= 0.35
+    assert abs(m["imep_error_pct"]) <= 0.05
     assert all(s is not None and s > 0 for s in real_fit.std.values()), real_fit.std
 
 
@@ -150,3 +156,23 @@ def test_trace_metrics_by_hand():
     assert met["imep_Pa"] == pytest.approx(w / g.displacement_m3, rel=1e-12)
     const = cal.trace_metrics(th, np.full_like(th, 2e5), g, -154.0, 125.0)
     assert const["imep_Pa"] == pytest.approx(2e5 * (V[-1] - V[0]) / g.displacement_m3, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_cli_calibrate_on_the_shared_trace():
+    """``--calibrate``: the shared engine file (no SOI, no injector) is enough; the calibration object has its
+    keys and meets acceptance 6; the CSV carries the pegged measured pressure; exit 0 iff converged.
+    (The run is this module's ``real_fit``, tests/cycle_fit.py: in this module so that one test process
+    makes it once.)"""
+    run = cli_calibration()
+    code, obj, out = run.code, run.obj, run.out
+    assert code in (0, 1), run.stderr
+    c = obj["calibration"]
+    assert code == (0 if c["converged"] else 1)
+    assert set(c) == {"converged", "termination", "params", "std", "pressure_rmse_kPa", "pressure_rmse_pct_pmax",
+                      "p_max_error_pct", "ca50_error_deg", "imep_error_pct"}
+    assert c["pressure_rmse_pct_pmax"] <= 2.5 and abs(c["p_max_error_pct"]) <= 3.0
+    assert abs(c["ca50_error_deg"]) <= 1.5 and abs(c["imep_error_pct"]) <= 2.0
+    assert "soi (estimated by the calibration)" in obj["defaults_used"]
+    table = np.genfromtxt(out / "cycle.csv", delimiter=",", names=True)
+    assert "p_measured_pegged_bar" in table.dtype.names
