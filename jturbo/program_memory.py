@@ -16,6 +16,13 @@ each family of a lab comparison, each task of a worker pool): when the process h
 compiled program nothing is running; later calls compile again (or load from the persistent cache,
 :mod:`jturbo.runtime`). Results are unchanged; the cost is the recompilation.
 
+Not every mapping is a compiled program (large NumPy and JAX buffers, shared libraries, compiled objects
+that live code still holds): what a release leaves is the process's *residual*. A release is due only when
+the count exceeds both ``fraction`` of the limit and the residual of the last release plus
+:data:`HEADROOM` of the limit, so a process whose residual is itself above ``fraction`` of the limit does
+not drop and recompile its programs before every fit (measured in the test suite: a worker with ~30 000
+residual mappings released after every test, and the suite ran twice as long).
+
 Linux only (``/proc/self/maps``, ``/proc/sys/vm/max_map_count``); elsewhere the count is unknown and
 nothing is released.
 """
@@ -29,10 +36,16 @@ import logging
 #: call of a large program (an engine operating point's Jacobian) can map thousands of regions, so half the
 #: limit is kept free
 DEFAULT_FRACTION = 0.5
+#: the share of the limit that must have been mapped since the last release before the next one is due
+HEADROOM = 0.1
+#: beyond this share of the limit a release is always due (whatever the residual)
+ALWAYS = 0.85
 MAPS_FILE = "/proc/self/maps"
 LIMIT_FILE = "/proc/sys/vm/max_map_count"
 
 _log = logging.getLogger("jturbo")
+#: the mappings left right after the last release in this process (None: no release yet)
+_residual: int | None = None
 
 
 def map_count() -> int | None:
@@ -54,17 +67,25 @@ def map_limit() -> int | None:
 
 
 def release_if_near_limit(fraction: float = DEFAULT_FRACTION) -> bool:
-    """Drop JAX's in-memory compiled programs if this process holds more than ``fraction`` of its mappings.
+    """Drop JAX's in-memory compiled programs if this process holds more than ``fraction`` of its mappings
+    and more than :data:`HEADROOM` of the limit beyond what the last release left (module docstring), or
+    more than :data:`ALWAYS` of the limit in any case.
 
     Returns True when it released them (then the count is logged on the ``jturbo`` logger at INFO).
     """
+    global _residual
     count, limit = map_count(), map_limit()
-    if count is None or limit is None or count <= fraction * limit:
+    if count is None or limit is None:
+        return False
+    due = fraction * limit if _residual is None else max(fraction * limit, _residual + HEADROOM * limit)
+    if count <= min(due, ALWAYS * limit):
         return False
     import jax
 
     jax.clear_caches()
     gc.collect()
+    after = map_count()
+    _residual = after
     _log.info("jturbo: %d of at most %d memory mappings held by compiled programs; released JAX's compiled-"
-              "program caches (now %s)", count, limit, map_count())
+              "program caches (now %s)", count, limit, after)
     return True

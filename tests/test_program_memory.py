@@ -29,7 +29,8 @@ def test_counts_and_limit_are_read():
 
 
 @linux
-def test_compiled_programs_hold_mappings_and_a_release_frees_them():
+def test_compiled_programs_hold_mappings_and_a_release_frees_them(monkeypatch):
+    monkeypatch.setattr(program_memory, "_residual", None)  # no earlier release of this process counts
     before = program_memory.map_count()
     fns, values, x = _compile_programs(6)
     held = program_memory.map_count()
@@ -42,6 +43,7 @@ def test_compiled_programs_hold_mappings_and_a_release_frees_them():
 
 
 def test_nothing_is_released_below_the_fraction(monkeypatch):
+    monkeypatch.setattr(program_memory, "_residual", None)
     monkeypatch.setattr(program_memory, "map_count", lambda: 100)
     monkeypatch.setattr(program_memory, "map_limit", lambda: 1000)
     cleared = []
@@ -51,6 +53,31 @@ def test_nothing_is_released_below_the_fraction(monkeypatch):
     monkeypatch.setattr(program_memory, "map_count", lambda: 600)
     assert program_memory.release_if_near_limit(0.5)
     assert cleared == [1]
+
+
+def test_a_high_residual_is_not_released_again_before_the_headroom_is_used(monkeypatch):
+    """A process whose release leaves more than ``fraction`` of the limit mapped (buffers, libraries) releases
+    again only once HEADROOM of the limit more is mapped, and always beyond ALWAYS of the limit: it does
+    not drop and recompile its programs at every call."""
+    limit, counts, cleared = 1000, iter([700, 620, 650, 719, 721, 650, 851]), []
+    state = {"now": 0}
+
+    def count():
+        return state["now"]
+
+    monkeypatch.setattr(program_memory, "_residual", None)
+    monkeypatch.setattr(program_memory, "map_count", count)
+    monkeypatch.setattr(program_memory, "map_limit", lambda: limit)
+    monkeypatch.setattr(jax, "clear_caches", lambda: (cleared.append(state["now"]), state.update(now=620)))
+    got = []
+    for c in counts:
+        state["now"] = c
+        got.append(program_memory.release_if_near_limit(0.5))
+    # 700 > 500: released, leaving 620; 620, 650, 719 <= 620 + 100: kept; 721: released (residual 620 again);
+    # 650: kept; 851 > ALWAYS x limit = 850 although 851 > 720 too: released
+    assert got == [True, False, False, False, True, False, True]
+    assert cleared == [700, 721, 851]
+    assert program_memory.ALWAYS * limit == 850 and program_memory.HEADROOM * limit == 100
 
 
 def test_unknown_counts_release_nothing(monkeypatch):
