@@ -142,6 +142,7 @@ nav:
       - Actuator on unknown plants (2026-12-22): notes/2026-12-22-actuator-flexible.md
       - Prediction bands (2026-12-22): notes/2026-12-22-prediction-bands.md
       - Family contract (2026-12-22): notes/2026-12-22-family-contract.md
+      - Guard tests (2026-12-22): notes/2026-12-22-guard-tests.md
       - XLA crash, the memory-map limit (2026-12-22): notes/2026-12-22-xla-crash.md
       - Solver options, pool, padding, caches (2026-12-22): notes/2026-12-22-architecture.md
       - Data copy: notes/data_copy.md

@@ -157,6 +157,19 @@ def test_boost_steps_track_with_small_over_and_undershoot(step_run):
         assert k90 / C.CONTROL_RATE_HZ < 1.5
 
 
+def test_without_the_reference_model_the_loop_overshoots_as_documented(design, step_run):
+    """docs/identification.md: without the reference model the lambda-tuned loop overshoots reference steps
+    by 7-26 kPa in simulation (here, measured: 15.4 / 12.3 / 14.2 kPa), with it by <= 0.3 kPa."""
+    ref, idx = CL.step_reference([150.0, 200.0, 240.0, 180.0], LOOP_S / 4)
+    res = CL.simulate_boost_loop(PLANT, CONSTS, PLANT_BOOST, design.schedule, ref, N_RPM, reference_model=False)
+    off = CL.step_metrics(res, idx)
+    on = step_run[1]
+    for m_off, m_on in zip(off, on):
+        assert 7.0 <= m_off.overshoot_kPa <= 26.0, m_off
+        assert m_off.overshoot_kPa > 30.0 * m_on.overshoot_kPa
+    assert 0.8 * 15.37 <= max(m.overshoot_kPa for m in off) <= 1.2 * 15.37
+
+
 def test_step_metrics_on_hand_made_signals():
     """Overshoot, undershoot and settle error of signals whose values are known by construction."""
     ref, idx = CL.step_reference([100.0, 200.0, 150.0], 1.0, h=0.01)
