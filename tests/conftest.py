@@ -18,7 +18,6 @@ from testpaths import (  # noqa: F401  (re-exported for fixtures)
     TURBINE_MAPS,
     excluded_files,
     kind_of,
-    module_times,
     skip_reason,
     skip_reason_for_error,
 )
@@ -46,12 +45,7 @@ def gt35v_path() -> Path:
 
 
 def pytest_collection_modifyitems(items):
-    """The modules run heaviest first (tests/module_times.txt, written by tools/module_times.py; a module not
-    listed runs after those, in collection order; the order inside a module is kept), so that the workers of
-    ``--dist loadfile --no-loadscope-reorder`` finish together. Then: a test parametrised with a data file
-    left out of the repository for its licence skips, naming why."""
-    times = module_times()
-    items.sort(key=lambda item: -times.get(item.path.relative_to(REPO).as_posix(), 0.0))
+    """A test parametrised with a data file left out of the repository for its licence skips, naming why."""
     if not EXCLUDED:
         return
     for item in items:

@@ -93,13 +93,3 @@ def skip_reason_for_error(exc: BaseException | None, excluded: dict[Path, str]) 
             return reason
         exc = exc.__cause__ or exc.__context__
     return None
-
-
-def module_times() -> dict[str, float]:
-    """{module path relative to the repository: measured seconds} from tests/module_times.txt."""
-    times = {}
-    for line in (REPO / "tests" / "module_times.txt").read_text().splitlines():
-        if line.strip() and not line.startswith("#"):
-            seconds, path = line.split()
-            times[path] = float(seconds)
-    return times
