@@ -36,6 +36,8 @@ import math
 import sys
 from pathlib import Path
 
+from jturbo.io.atomic import atomic_write_text
+
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "tests" / "expected" / "compare_gt35v.json"
 
@@ -178,7 +180,7 @@ def main(argv=None) -> int:
         diff = changes(json.loads(out.read_text()), new)
         print(f"\n{len(diff)} change(s) against {out}:" + "".join(f"\n  {line}" for line in diff))
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(dumps(new))
+    atomic_write_text(out, dumps(new), overwrite=True)
     print(f"written: {out}")
     return 0
 

@@ -19,6 +19,8 @@ import json
 import sys
 from pathlib import Path
 
+from jturbo.io.atomic import atomic_write_text
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "compressor")]
 
@@ -95,7 +97,7 @@ def write_results(rows: dict[str, dict[str, dict]], out: Path) -> None:
         lines.append(f"  {json.dumps(fam)}: {{\n{items}\n  }}" + ("," if i < len(fams) - 1 else ""))
     lines += [" }", "}"]
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines) + "\n")
+    atomic_write_text(out, "\n".join(lines) + "\n", overwrite=True)
     print(f"written: {out}")
 
 
