@@ -1,6 +1,7 @@
 """Write the every-canonical-map results file ``tests/expected/every_map_compressor.json``.
 
-    python tools/expected_every_map.py              # ~1 min: the fits of the every-map tests, then the file
+    python tools/expected_every_map.py              # a few minutes: the fits of the every-map tests, then the file
+    python tools/expected_every_map.py --families canova,mueller   # re-measure these; keep the others' rows
     python tools/expected_every_map.py --out F
 
 It runs exactly the fits that the every-map tests run — ``ellipse`` (Model II) and ``zslm`` (Model I) on
@@ -30,24 +31,33 @@ from testpaths import COMPRESSOR_MAPS  # noqa: E402
 GREYBOX = ("canova", "canova_staged", "jensen_kristensen", "mueller")
 
 
-def measure() -> dict[str, dict[str, dict]]:
+#: every family of the results file, in its order
+FAMILIES = ("ellipse", "zslm") + GREYBOX + tuple(every_map.DATA_DRIVEN)
+
+
+def measure(families=FAMILIES) -> dict[str, dict[str, dict]]:
+    """{family: {map stem: row}} for ``families`` (names of :data:`FAMILIES`), by the every-map tests' fits."""
     from jturbo.compressor import get_family
     from jturbo.io import read_map
     from jturbo.lab.accuracy_table import accuracy_rows
 
     every_map.map_names()
-    out: dict[str, dict[str, dict]] = {"ellipse": {}, "zslm": {}}
-    for path in COMPRESSOR_MAPS:
-        m = read_map(path)
-        out["ellipse"][path.stem] = every_map.fit_row(get_family("ellipse").fit(m), m, "pressure_ratio")
-        out["zslm"][path.stem] = every_map.fit_row(get_family("zslm").fit(m, "I"), m, "mass_flow")
-        print(f"{path.stem}: ellipse, zslm", file=sys.stderr)
-    for r in accuracy_rows(COMPRESSOR_MAPS, GREYBOX):
+    out: dict[str, dict[str, dict]] = {}
+    for fam, direction, output in (("ellipse", "II", "pressure_ratio"), ("zslm", "I", "mass_flow")):
+        if fam in families:
+            for path in COMPRESSOR_MAPS:
+                m = read_map(path)
+                fit = get_family(fam).fit(m) if direction == "II" else get_family(fam).fit(m, direction)
+                out.setdefault(fam, {})[path.stem] = every_map.fit_row(fit, m, output)
+            print(f"{fam}: {len(COMPRESSOR_MAPS)} maps", file=sys.stderr)
+    greybox = [f for f in GREYBOX if f in families]
+    for r in accuracy_rows(COMPRESSOR_MAPS, greybox) if greybox else []:
         if r.get("error"):
             raise RuntimeError(f"{r['family']} on {r['map']}: {r['error']}")
         out.setdefault(r["family"], {})[r["map"]] = every_map.accuracy_table_row(r)
-    out.update(every_map.data_driven_rows())
-    return out
+    if any(f in families for f in every_map.DATA_DRIVEN):
+        out.update({f: rows for f, rows in every_map.data_driven_rows().items() if f in families})
+    return {f: out[f] for f in FAMILIES if f in out}
 
 
 def changes(old: dict, new: dict) -> list[str]:
@@ -59,7 +69,7 @@ def changes(old: dict, new: dict) -> list[str]:
             if ra is None or rb is None:
                 lines.append(f"{fam} / {k}: {'new' if ra is None else 'removed'}")
                 continue
-            for f in ("converged", "not_converged", "ratio_rms_pct", "eff_rms_pts"):
+            for f in ("converged", "not_converged", "ratio_rms_pct", "eff_rms_pts", "n_points", "nan", "nominal"):
                 va, vb = ra.get(f), rb.get(f)
                 if isinstance(va, float) and isinstance(vb, float):
                     if abs(vb - va) > 1e-9 * max(1.0, abs(va)):
@@ -72,9 +82,29 @@ def changes(old: dict, new: dict) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(every_map.EXPECTED), help="results file (default: %(default)s)")
+    ap.add_argument("--families", default=",".join(FAMILIES),
+                    help="comma-separated families to measure; the other families' rows are kept from the "
+                         "file --out names (default: all, %(default)s)")
     a = ap.parse_args(argv)
-    write_results(measure(), Path(a.out))
+    names = [f.strip() for f in a.families.split(",") if f.strip()]
+    unknown = sorted(set(names) - set(FAMILIES))
+    if unknown or not names:
+        ap.error(f"--families: unknown {', '.join(unknown) or '(none given)'}; known: {', '.join(FAMILIES)}")
+    out = Path(a.out)
+    rows = measure(tuple(names))
+    if set(names) != set(FAMILIES):
+        if not out.is_file():
+            ap.error(f"--families measures only some families; {out} must exist to keep the others' rows")
+        kept = json.loads(out.read_text())["families"]
+        rows = {f: rows[f] if f in rows else {k: _measured(r) for k, r in kept[f].items()}
+                for f in FAMILIES if f in rows or f in kept}
+    write_results(rows, out)
     return 0
+
+
+def _measured(entry: dict) -> dict:
+    """A results-file entry without its ceilings (the measured row it was written from)."""
+    return {k: v for k, v in entry.items() if k not in ("ratio_ceiling", "eff_ceiling")}
 
 
 def write_results(rows: dict[str, dict[str, dict]], out: Path) -> None:

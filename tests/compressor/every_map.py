@@ -86,11 +86,23 @@ def data_driven_rows() -> dict[str, dict[str, dict]]:
     return out
 
 
+def _opt(x) -> float | None:
+    return None if x is None else float(x)
+
+
 def accuracy_table_row(r: dict) -> dict:
-    """Row from a :func:`jturbo.lab.accuracy_table.accuracy_row` dictionary (the grey-box table)."""
+    """Row from a :func:`jturbo.lab.accuracy_table.accuracy_row` dictionary (the grey-box table).
+
+    Besides the asserted fields it keeps the table's other columns (point count, mean and largest errors,
+    the NaN flag, the nominal scales): ``docs/compressor_greybox_accuracy.md`` is rendered from these rows
+    (``tools/results_tables.py``); the point count, the NaN flag and the nominal scales are asserted
+    equal, the means and maxima are shown only."""
     return {"converged": bool(r["converged"]), "ratio_output": r["ratio_output"],
             "ratio_rms_pct": float(r["ratio_rms_pct"]),
-            "eff_rms_pts": None if r["eff_rms_pts"] is None else float(r["eff_rms_pts"])}
+            "eff_rms_pts": _opt(r["eff_rms_pts"]),
+            "n_points": int(r["n_points"]), "nan": bool(r["nan"]), "nominal": list(r["nominal"]),
+            "ratio_mean_pct": float(r["ratio_mean_pct"]), "ratio_max_pct": float(r["ratio_max_pct"]),
+            "eff_mean_pts": _opt(r["eff_mean_pts"]), "eff_max_pts": _opt(r["eff_max_pts"])}
 
 
 def expected_entry(row: dict) -> dict:
@@ -112,7 +124,7 @@ def mismatches(family: str, rows: dict[str, dict]) -> list[str]:
     bad += [f"{family}: map {k} is not in {EXPECTED.name}" for k in sorted(rows.keys() - want.keys())]
     for k in sorted(want.keys() & rows.keys()):
         g, w = rows[k], want[k]
-        for f in ("converged", "not_converged", "ratio_output"):
+        for f in ("converged", "not_converged", "ratio_output", "n_points", "nan", "nominal"):
             if f in w and g.get(f) != w[f]:
                 bad.append(f"{family} / {k}: {f} {g.get(f)!r}, expected {w[f]!r}")
         if not (np.isfinite(g["ratio_rms_pct"]) and g["ratio_rms_pct"] <= w["ratio_ceiling"]):
