@@ -7,8 +7,9 @@
 It runs exactly the fits that the every-map tests run — ``ellipse`` (Model II) and ``zslm`` (Model I) on
 each of the 18 canonical compressor maps, and the grey-box table of ``canova``, ``canova_staged``,
 ``jensen_kristensen`` and ``mueller`` (:func:`jturbo.lab.accuracy_table.accuracy_rows`, Model II), and the
-data-driven ``mls`` and ``hybrid`` (``every_map.data_driven_rows``, Model II) — and
-records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
+data-driven ``mls`` and ``hybrid`` (``every_map.data_driven_rows``, Model II), and the fixed-geometry turbine
+families ``canova_turbine``, ``canova_turbine_staged`` and ``jk_effective_area`` (Model I) on the 5 canonical
+turbine maps — and records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
 definitions: ``tests/compressor/every_map.py``). Regenerate it only when a change of the numbers is
 intended; the script prints which rows changed against the file it replaces, for review.
 """
@@ -26,13 +27,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "compressor")]
 
 import every_map  # noqa: E402  (the tests' row definitions)
-from testpaths import COMPRESSOR_MAPS  # noqa: E402
+from testpaths import COMPRESSOR_MAPS, TURBINE_MAPS  # noqa: E402
 
 GREYBOX = ("canova", "canova_staged", "jensen_kristensen", "mueller")
 
 
 #: every family of the results file, in its order
-FAMILIES = ("ellipse", "zslm") + GREYBOX + tuple(every_map.DATA_DRIVEN)
+FAMILIES = ("ellipse", "zslm") + GREYBOX + tuple(every_map.DATA_DRIVEN) + tuple(every_map.TURBINE)
 
 
 def measure(families=FAMILIES) -> dict[str, dict[str, dict]]:
@@ -55,6 +56,14 @@ def measure(families=FAMILIES) -> dict[str, dict[str, dict]]:
         if r.get("error"):
             raise RuntimeError(f"{r['family']} on {r['map']}: {r['error']}")
         out.setdefault(r["family"], {})[r["map"]] = every_map.accuracy_table_row(r)
+    for fam in (f for f in every_map.TURBINE if f in families):
+        from jturbo.turbine import get_family as get_turbine
+
+        every_map.turbine_map_names()
+        for path in TURBINE_MAPS:
+            m = read_map(path)
+            out.setdefault(fam, {})[path.stem] = every_map.turbine_row(get_turbine(fam).fit(m), m)
+        print(f"{fam}: {len(TURBINE_MAPS)} turbine maps", file=sys.stderr)
     if any(f in families for f in every_map.DATA_DRIVEN):
         out.update({f: rows for f, rows in every_map.data_driven_rows().items() if f in families})
     return {f: out[f] for f in FAMILIES if f in out}
@@ -111,7 +120,7 @@ def write_results(rows: dict[str, dict[str, dict]], out: Path) -> None:
     """Write the results file ``out`` from the measured rows ({family: {map: row}}), printing what changed."""
     new = {"rule": every_map.RULE,
            "made_by": "tools/expected_every_map.py (the fits of the every-map tests; float64, CPU)",
-           "maps": list(every_map.EXPECTED_MAPS),
+           "maps": list(every_map.EXPECTED_MAPS), "turbine_maps": list(every_map.EXPECTED_TURBINE_MAPS),
            "families": {fam: {k: every_map.expected_entry(r) for k, r in per.items()} for fam, per in rows.items()}}
     for fam, per in new["families"].items():
         bad = [k for k, r in per.items() if not r["converged"]]
@@ -120,7 +129,8 @@ def write_results(rows: dict[str, dict[str, dict]], out: Path) -> None:
         diff = changes(json.loads(out.read_text()), new)
         print(f"{len(diff)} change(s) against {out}:" + "".join(f"\n  {line}" for line in diff))
     lines = ["{", f' "rule": {json.dumps(new["rule"])},', f' "made_by": {json.dumps(new["made_by"])},',
-             f' "maps": {json.dumps(new["maps"])},', ' "families": {']
+             f' "maps": {json.dumps(new["maps"])},', f' "turbine_maps": {json.dumps(new["turbine_maps"])},',
+             ' "families": {']
     fams = list(new["families"].items())
     for i, (fam, per) in enumerate(fams):
         items = ",\n".join(f"   {json.dumps(k)}: {json.dumps(r)}" for k, r in per.items())

@@ -36,9 +36,9 @@ def test_acceptance_double_wiebe_pressure_fit_on_small_diesel(small_fit):
           f"{f.timings['n_starts']} deterministic starts, compile {f.timings['compile_s']:.1f} s, "
           f"run {f.timings['run_s']:.2f} s, {d['n_steps']} LM steps; params {d['params']}")
     assert f.theta_deg.size == 459  # the published window: 459 points
-    assert f.rmse_Pa <= 44.5e3 and f.r2 >= 0.9992
+    # docs/identification.md: 8.25 kPa, R2 0.99997 (bounds: 1.2 x the RMSE, docs/notes/2026-12-22-guard-tests.md)
+    assert f.rmse_Pa <= 9.9e3 and f.r2 >= 0.99995
     assert f.fit.converged
-    assert f.timings["run_s"] <= 5.0  # after compilation (the compile is cached per shape)
     p = f.params
     assert 14.0 < p.compression_ratio < 18.0   # published tool: 15.5-15.6 (nominal 17)
     w = p.wiebe

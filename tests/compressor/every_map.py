@@ -5,7 +5,7 @@ same fits as the tests) holds, per family and canonical compressor map, whether 
 which fit stages did not), the in-map RMS error of its own output (``ratio_rms_pct``: pressure ratio for
 Model II fits, flow for zslm's Model I fit, relative [%]) and of efficiency (``eff_rms_pts``, percentage
 points, points with a measured efficiency > 0), each with its ceiling. The rule (``RULE``): ceiling =
-1.2 x measured, so a 20 % regression on any one map fails, and tuning a family to GT35V shows up on the
+1.2 x measured (at least :data:`FLOOR`), so a 20 % regression on any one map fails, and tuning a family to GT35V shows up on the
 other 17 maps. A test module (ellipse, zslm, the grey-box table) computes its rows from the fits it runs
 anyway and calls :func:`mismatches`.
 """
@@ -15,12 +15,15 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from testpaths import COMPRESSOR_MAPS, COMPRESSOR_NAMES, REPO
+from testpaths import COMPRESSOR_MAPS, COMPRESSOR_NAMES, REPO, TURBINE_MAPS, TURBINE_NAMES
 
 EXPECTED = REPO / "tests" / "expected" / "every_map_compressor.json"
 CEILING = 1.2
+#: the smallest ceiling [% or points]: an error measured at round-off level (a fully choked turbine map whose
+#: flow a family reproduces to 1e-14 %) is bounded at 1e-3, not at 1.2 x its round-off
+FLOOR = 1e-3
 RULE = (f"per (family, map): converged (and the stages that did not) as measured; ratio_rms_pct and "
-        f"eff_rms_pts <= {CEILING} x the measured value (fails on a 20 % regression on any map)")
+        f"eff_rms_pts <= max({CEILING} x the measured value, {FLOOR}) (fails on a 20 % regression on any map)")
 #: the canonical compressor maps, by file name: an every-map test visits exactly these (never none)
 EXPECTED_MAPS = (
     "eckardt_impeller_A_pressure_ratio", "eckardt_impeller_O_pressure_ratio", "gspy_radcomp10_compressor",
@@ -31,6 +34,30 @@ EXPECTED_MAPS = (
     "npss_n3ref_fan_compressor", "npss_n3ref_hpc_compressor", "npss_n3ref_lpc_compressor",
     "npss_ncp01_compressor",
 )
+
+
+#: the canonical turbine maps, by file name (the turbine families' rows)
+EXPECTED_TURBINE_MAPS = ("npss_hbtf_hpt_turbine", "npss_hbtf_lpt_turbine", "npss_hpt1269_turbine",
+                         "npss_lpt2269_turbine", "turbotools_fixed_turbine")
+#: the turbine families of the every-map test (tests/turbine/test_turbine_real_maps.py): the fixed-geometry
+#: ones; ``vgt_nozzle`` needs vane positions (no canonical turbine map has them: tested on the synthetic VGT
+#: map) and ``mlp_turbine`` is guarded on TurboTools by the family-contract regression guard
+TURBINE = ("canova_turbine", "canova_turbine_staged", "jk_effective_area")
+
+
+def turbine_map_names() -> list[str]:
+    """The canonical turbine maps' stems, asserted equal to :data:`EXPECTED_TURBINE_MAPS` (5, none missing)."""
+    names = [p.stem for p in TURBINE_MAPS]
+    assert tuple(names) == EXPECTED_TURBINE_MAPS == tuple(sorted(n[:-4] for n in TURBINE_NAMES)), names
+    return names
+
+
+def turbine_row(fit, m) -> dict:
+    """Row of a turbine fit (Model I) on its map: relative flow RMS [%], efficiency RMS [points]."""
+    err = fit.errors(m)
+    return {"converged": bool(fit.converged), "not_converged": stages_not_converged(fit),
+            "ratio_output": "mass_flow", "ratio_rms_pct": float(err["flow"]["rms_pct"]),
+            "eff_rms_pts": None if err["efficiency"] is None else float(err["efficiency"]["rms_pct"])}
 
 
 def map_names() -> list[str]:
@@ -107,8 +134,8 @@ def accuracy_table_row(r: dict) -> dict:
 
 def expected_entry(row: dict) -> dict:
     e = dict(row)
-    e["ratio_ceiling"] = CEILING * row["ratio_rms_pct"]
-    e["eff_ceiling"] = None if row["eff_rms_pts"] is None else CEILING * row["eff_rms_pts"]
+    e["ratio_ceiling"] = max(CEILING * row["ratio_rms_pct"], FLOOR)
+    e["eff_ceiling"] = None if row["eff_rms_pts"] is None else max(CEILING * row["eff_rms_pts"], FLOOR)
     return e
 
 

@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+import functools
+import sys
+
 import numpy as np
 import pytest
+from testpaths import REPO, TURBINE_MAPS
 from turbine_data import NPSS_TURBINES, TURBOTOOLS
 
 import jturbo
 from jturbo.api import in_map_metrics
 from jturbo.io import read_map
 from jturbo.turbine import FamilyError, TurbineFit, family_names, get_family
+
+sys.path.insert(0, str(REPO / "tests" / "compressor"))
+import every_map  # noqa: E402  (the every-map rows, rule and results file)
 
 
 @pytest.fixture(scope="module")
@@ -48,14 +55,35 @@ def test_turbotools_through_the_api_and_the_rejected_vgt_use(turbotools, canova_
 
 @pytest.mark.parametrize("path", NPSS_TURBINES, ids=lambda p: p.stem)
 def test_npss_turbine_maps(path):
+    """The NPSS axial turbines: finite predictions, nominal scales named, and the acceptance ceilings (choked
+    axial turbines: the flow varies by < 10 % over the map; efficiency fits to ~0.5 points). The per-map
+    ceilings of the results file: the next test."""
     m = read_map(path)
     for name in ("canova_turbine", "jk_effective_area"):
-        fit = get_family(name).fit(m)
+        fit = every_map_fits()[name][path.stem]
         assert fit.converged, fit.notes
         q = fit.predict_mass_flow(m.speed, m.expansion_ratio)
         e = fit.predict_efficiency(m.speed, m.expansion_ratio)
         assert np.all(np.isfinite(q)) and np.all(np.isfinite(e))
         err = fit.errors(m)
-        # choked axial turbines: the flow varies by < 10 % over the map; efficiency fits to ~0.5 points
         assert err["flow"]["rms_pct"] < 3.0 and err["efficiency"]["rms_pct"] < 1.0, (name, err)
         assert {"speed_rpm", "radius_m"} <= set(fit.nominal)
+
+
+@functools.cache
+def every_map_fits() -> dict:
+    """{family: {map stem: fit}} of the fixed-geometry turbine families on every canonical turbine map."""
+    return {f: {p.stem: get_family(f).fit(read_map(p)) for p in TURBINE_MAPS} for f in every_map.TURBINE}
+
+
+def test_every_canonical_turbine_map_with_every_fixed_geometry_family():
+    """The 5 canonical turbine maps (the list asserted by name) with canova_turbine, canova_turbine_staged
+    and jk_effective_area: convergence and in-map flow / efficiency RMS against
+    tests/expected/every_map_compressor.json (ceiling 1.2 x measured, floor 1e-3)."""
+    names = every_map.turbine_map_names()
+    bad = []
+    for fam, fits in every_map_fits().items():
+        assert list(fits) == names, fam
+        rows = {k: every_map.turbine_row(fit, read_map(TURBINE_MAPS[names.index(k)])) for k, fit in fits.items()}
+        bad += every_map.mismatches(fam, rows)
+    assert not bad, "\n".join(bad)
