@@ -7,7 +7,8 @@
 It runs exactly the fits that the every-map tests run — ``ellipse`` (Model II) and ``zslm`` (Model I) on
 each of the 18 canonical compressor maps, and the grey-box table of ``canova``, ``canova_staged``,
 ``jensen_kristensen`` and ``mueller`` (:func:`jturbo.lab.accuracy_table.accuracy_rows`, Model II), and the
-data-driven ``mls`` and ``hybrid`` (``every_map.data_driven_rows``, Model II), and the fixed-geometry turbine
+data-driven ``mls``, ``hybrid`` and ``mlp`` (``every_map.data_driven_rows``, ``every_map.mlp_rows``, Model II),
+and the fixed-geometry turbine
 families ``canova_turbine``, ``canova_turbine_staged`` and ``jk_effective_area`` (Model I) on the 5 canonical
 turbine maps — and records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
 definitions: ``tests/compressor/every_map.py``). Regenerate it only when a change of the numbers is
@@ -33,7 +34,7 @@ GREYBOX = ("canova", "canova_staged", "jensen_kristensen", "mueller")
 
 
 #: every family of the results file, in its order
-FAMILIES = ("ellipse", "zslm") + GREYBOX + tuple(every_map.DATA_DRIVEN) + tuple(every_map.TURBINE)
+FAMILIES = ("ellipse", "zslm") + GREYBOX + tuple(every_map.DATA_DRIVEN) + tuple(every_map.MLP) + tuple(every_map.TURBINE)
 
 
 def measure(families=FAMILIES) -> dict[str, dict[str, dict]]:
@@ -66,6 +67,8 @@ def measure(families=FAMILIES) -> dict[str, dict[str, dict]]:
         print(f"{fam}: {len(TURBINE_MAPS)} turbine maps", file=sys.stderr)
     if any(f in families for f in every_map.DATA_DRIVEN):
         out.update({f: rows for f, rows in every_map.data_driven_rows().items() if f in families})
+    if any(f in families for f in every_map.MLP):
+        out.update({f: rows for f, rows in every_map.mlp_rows().items() if f in families})
     return {f: out[f] for f in FAMILIES if f in out}
 
 

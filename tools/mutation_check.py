@@ -26,6 +26,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 T = "tests/compressor/"
+EVERY_MAP_DD = T + "test_every_map_data_driven.py::test_mls_and_hybrid_on_every_canonical_compressor_map"
+EVERY_MAP_MLP = T + "test_every_map_data_driven.py::test_mlp_on_every_canonical_compressor_map"
 GREYBOX = [T + "test_real_maps_greybox.py"]
 TURBINE = ["tests/turbine/test_turbine_real_maps.py"]
 
@@ -37,9 +39,9 @@ TARGETS: dict[str, list[str]] = {
     "mueller": GREYBOX + [T + "test_mueller.py"],
     "ellipse": [T + "test_ellipse.py"],
     "zslm": [T + "test_zslm.py"],
-    "mls": [T + "test_mls.py", T + "test_every_map_data_driven.py"],
-    "hybrid": [T + "test_hybrid.py", T + "test_every_map_data_driven.py"],
-    "mlp": [T + "test_mlp.py", T + "test_mlp_lm.py"],
+    "mls": [T + "test_mls.py", EVERY_MAP_DD],
+    "hybrid": [T + "test_hybrid.py", EVERY_MAP_DD],
+    "mlp": [T + "test_mlp.py", T + "test_mlp_lm.py", EVERY_MAP_MLP],
     "mlp_model1": [T + "test_mlp.py", T + "test_mlp_lm.py"],
     "canova_turbine": TURBINE + ["tests/turbine/test_turbine_canova.py"],
     "canova_turbine_staged": TURBINE + ["tests/turbine/test_turbine_canova.py"],

@@ -91,9 +91,12 @@ def fit_row(fit, m, output: str) -> dict:
     return row
 
 
-#: the data-driven families of the every-map test (tests/compressor/test_every_map_data_driven.py); the MLP
-#: families are not among them: their 384-start multistart costs ~10x an MLS fit per map (GT35V guards them)
+#: the data-driven families of the every-map test (tests/compressor/test_every_map_data_driven.py)
 DATA_DRIVEN = ("mls", "hybrid")
+#: the MLP family of the every-map test (its own test there: one compiled multistart per point bucket, then
+#: ~1-2 s a map); ``mlp_model1`` (Model I network, "not accurate enough to use", docs/families.md) is guarded
+#: on GT35V only
+MLP = ("mlp",)
 
 
 def data_driven_rows() -> dict[str, dict[str, dict]]:
@@ -115,6 +118,19 @@ def data_driven_rows() -> dict[str, dict[str, dict]]:
 
 def _opt(x) -> float | None:
     return None if x is None else float(x)
+
+
+def mlp_rows() -> dict[str, dict[str, dict]]:
+    """{"mlp": {map stem: row}}: the MLP (Model II, default options: the 384-start multistart) on every map."""
+    from jturbo.compressor import get_family
+    from jturbo.io import read_map
+
+    out: dict[str, dict[str, dict]] = {f: {} for f in MLP}
+    for path in COMPRESSOR_MAPS:
+        m = read_map(path)
+        for f in MLP:
+            out[f][path.stem] = fit_row(get_family(f).fit(m, "II"), m, "pressure_ratio")
+    return out
 
 
 def accuracy_table_row(r: dict) -> dict:
