@@ -1,13 +1,14 @@
 """The every-canonical-map tests' measured results: rows per (family, map), the results file, the check.
 
 ``tests/expected/every_map_compressor.json`` (written by ``tools/expected_every_map.py``, which runs the
-same fits as the tests) holds, per family and canonical compressor map, whether the fit converged (and
-which fit stages did not), the in-map RMS error of its own output (``ratio_rms_pct``: pressure ratio for
-Model II fits, flow for zslm's Model I fit, relative [%]) and of efficiency (``eff_rms_pts``, percentage
-points, points with a measured efficiency > 0), each with its ceiling. The rule (``RULE``): ceiling =
-1.2 x measured (at least :data:`FLOOR`), so a 20 % regression on any one map fails, and tuning a family to GT35V shows up on the
-other 17 maps. A test module (ellipse, zslm, the grey-box table) computes its rows from the fits it runs
-anyway and calls :func:`mismatches`.
+same fits as the tests) holds, per family and canonical map (the 18 compressor maps; for the fixed-geometry
+turbine families of :data:`TURBINE` the 5 turbine maps), whether the fit converged (and which fit stages did
+not), the in-map RMS error of its own output (``ratio_rms_pct``: pressure ratio for Model II fits, flow for
+zslm's Model I fit and the turbines, relative [%]) and of efficiency (``eff_rms_pts``, percentage points,
+points with a measured efficiency > 0), each with its ceiling. The rule (``RULE``): ceiling = 1.2 x measured
+(at least :data:`FLOOR`), so a 20 % regression on any one map fails, and tuning a family to GT35V shows up
+on the other maps. A test module (ellipse, zslm, the grey-box table, the data-driven families, the
+turbines) computes its rows from the fits it runs and calls :func:`mismatches`.
 """
 
 from __future__ import annotations
