@@ -8,9 +8,9 @@ It runs exactly the fits that the every-map tests run — ``ellipse`` (Model II)
 each of the 18 canonical compressor maps, and the grey-box table of ``canova``, ``canova_staged``,
 ``jensen_kristensen`` and ``mueller`` (:func:`jturbo.lab.accuracy_table.accuracy_rows`, Model II), and the
 data-driven ``mls``, ``hybrid`` and ``mlp`` (``every_map.data_driven_rows``, ``every_map.mlp_rows``, Model II),
-and the fixed-geometry turbine
-families ``canova_turbine``, ``canova_turbine_staged`` and ``jk_effective_area`` (Model I) on the 5 canonical
-turbine maps — and records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
+and the turbine
+families ``canova_turbine``, ``canova_turbine_staged``, ``jk_effective_area`` and ``mlp_turbine`` (Model I) on
+the 5 canonical turbine maps — and records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
 definitions: ``tests/compressor/every_map.py``). Regenerate it only when a change of the numbers is
 intended; the script prints which rows changed against the file it replaces, for review.
 """

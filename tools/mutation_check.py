@@ -47,7 +47,7 @@ TARGETS: dict[str, list[str]] = {
     "canova_turbine_staged": TURBINE + ["tests/turbine/test_turbine_canova.py"],
     "jk_effective_area": TURBINE,
     "vgt_nozzle": ["tests/turbine/test_turbine_nozzles.py"],
-    "mlp_turbine": ["tests/turbine/test_turbine_mlp.py"],
+    "mlp_turbine": ["tests/turbine/test_turbine_mlp.py"] + TURBINE,
     "wiebe": ["tests/combustion/test_wiebe_fit.py"],
 }
 SUMMARY = re.compile(r"(\d+) (passed|failed|error|errors|skipped|xfailed|xpassed|deselected)")

@@ -20,9 +20,11 @@ from testpaths import COMPRESSOR_MAPS, COMPRESSOR_NAMES, REPO, TURBINE_MAPS, TUR
 
 EXPECTED = REPO / "tests" / "expected" / "every_map_compressor.json"
 CEILING = 1.2
-#: the smallest ceiling [% or points]: an error measured at round-off level (a fully choked turbine map whose
-#: flow a family reproduces to 1e-14 %) is bounded at 1e-3, not at 1.2 x its round-off
-FLOOR = 1e-3
+#: the smallest ceiling [% or points], a tenth of a typical map's measurement uncertainty (~0.5 %): a fit
+#: that reproduces a smooth, model-generated map almost exactly (jk_effective_area on the fully choked NPSS
+#: HBTF HPT to 1e-14 %, the MLPs on the NASA/NPSS maps to 0.004-0.06 %) is bounded at 0.05, not at 1.2 x
+#: a number that round-off and the multistart's winner move between machines
+FLOOR = 0.05
 RULE = (f"per (family, map): converged (and the stages that did not) as measured; ratio_rms_pct and "
         f"eff_rms_pts <= max({CEILING} x the measured value, {FLOOR}) (fails on a 20 % regression on any map)")
 #: the canonical compressor maps, by file name: an every-map test visits exactly these (never none)
@@ -40,10 +42,10 @@ EXPECTED_MAPS = (
 #: the canonical turbine maps, by file name (the turbine families' rows)
 EXPECTED_TURBINE_MAPS = ("npss_hbtf_hpt_turbine", "npss_hbtf_lpt_turbine", "npss_hpt1269_turbine",
                          "npss_lpt2269_turbine", "turbotools_fixed_turbine")
-#: the turbine families of the every-map test (tests/turbine/test_turbine_real_maps.py): the fixed-geometry
-#: ones; ``vgt_nozzle`` needs vane positions (no canonical turbine map has them: tested on the synthetic VGT
-#: map) and ``mlp_turbine`` is guarded on TurboTools by the family-contract regression guard
-TURBINE = ("canova_turbine", "canova_turbine_staged", "jk_effective_area")
+#: the turbine families of the every-map test (tests/turbine/test_turbine_real_maps.py): every one that fits
+#: a fixed-geometry map; ``vgt_nozzle`` needs vane positions (no canonical turbine map has them: it is tested
+#: on the synthetic VGT map)
+TURBINE = ("canova_turbine", "canova_turbine_staged", "jk_effective_area", "mlp_turbine")
 
 
 def turbine_map_names() -> list[str]:

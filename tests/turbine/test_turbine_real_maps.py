@@ -77,9 +77,9 @@ def every_map_fits() -> dict:
 
 
 def test_every_canonical_turbine_map_with_every_fixed_geometry_family():
-    """The 5 canonical turbine maps (the list asserted by name) with canova_turbine, canova_turbine_staged
-    and jk_effective_area: convergence and in-map flow / efficiency RMS against
-    tests/expected/every_map_compressor.json (ceiling 1.2 x measured, floor 1e-3)."""
+    """The 5 canonical turbine maps (the list asserted by name) with canova_turbine, canova_turbine_staged,
+    jk_effective_area and mlp_turbine: convergence and in-map flow / efficiency RMS against
+    tests/expected/every_map_compressor.json (ceiling 1.2 x measured, floor 0.05)."""
     names = every_map.turbine_map_names()
     bad = []
     for fam, fits in every_map_fits().items():
