@@ -36,7 +36,8 @@ def test_every_table_is_shown_on_a_page_and_the_pages_are_the_expected_ones():
 def test_the_rendered_tables_hold_every_row_of_their_files():
     body = {name: [ln for ln in fn().splitlines()[2:]] for name, fn in rt.TABLES.items()}
     grey = rt.load("every_map_compressor")
-    assert len(body["greybox_accuracy"]) == len(grey["maps"]) * len(rt.GREYBOX) == 72
+    assert rt.greybox_families(grey) == ["canova", "canova_staged", "jensen_kristensen", "mueller"]
+    assert len(body["greybox_accuracy"]) == len(grey["maps"]) * 4 == 72
     row = next(ln for ln in body["greybox_accuracy"] if ln.startswith("| gt35v_compressor | canova |"))
     want = grey["families"]["canova"]["gt35v_compressor"]
     cells = [c.strip() for c in row.strip("|").split("|")]

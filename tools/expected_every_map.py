@@ -1,17 +1,17 @@
 """Write the every-canonical-map results file ``tests/expected/every_map_compressor.json``.
 
-    python tools/expected_every_map.py              # a few minutes: the fits of the every-map tests, then the file
+    python tools/expected_every_map.py              # a few minutes: the every-map tests' fits, then the file
     python tools/expected_every_map.py --families canova,mueller   # re-measure these; keep the others' rows
     python tools/expected_every_map.py --out F
 
 It runs exactly the fits that the every-map tests run — ``ellipse`` (Model II) and ``zslm`` (Model I) on
 each of the 18 canonical compressor maps, and the grey-box table of ``canova``, ``canova_staged``,
 ``jensen_kristensen`` and ``mueller`` (:func:`jturbo.lab.accuracy_table.accuracy_rows`, Model II), and the
-data-driven ``mls``, ``hybrid`` and ``mlp`` (``every_map.data_driven_rows``, ``every_map.mlp_rows``, Model II),
-and the turbine
-families ``canova_turbine``, ``canova_turbine_staged``, ``jk_effective_area`` and ``mlp_turbine`` (Model I) on
-the 5 canonical turbine maps — and records per (family, map) the convergence, the in-map RMS errors and their ceilings (rule and row
-definitions: ``tests/compressor/every_map.py``). Regenerate it only when a change of the numbers is
+data-driven ``mls``, ``hybrid`` and ``mlp`` (``every_map.data_driven_rows``, ``every_map.mlp_rows``, Model
+II), and the turbine families ``canova_turbine``, ``canova_turbine_staged``, ``jk_effective_area`` and
+``mlp_turbine`` (``every_map.turbine_rows``, Model I) on the 5 canonical turbine maps — and records per
+(family, map) the convergence, the in-map RMS errors and their ceilings (rule and row definitions:
+``tests/compressor/every_map.py``). Regenerate it only when a change of the numbers is
 intended; the script prints which rows changed against the file it replaces, for review.
 """
 
@@ -28,13 +28,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "compressor")]
 
 import every_map  # noqa: E402  (the tests' row definitions)
-from testpaths import COMPRESSOR_MAPS, TURBINE_MAPS  # noqa: E402
+from testpaths import COMPRESSOR_MAPS  # noqa: E402
 
 GREYBOX = ("canova", "canova_staged", "jensen_kristensen", "mueller")
 
 
 #: every family of the results file, in its order
-FAMILIES = ("ellipse", "zslm") + GREYBOX + tuple(every_map.DATA_DRIVEN) + tuple(every_map.MLP) + tuple(every_map.TURBINE)
+FAMILIES = ("ellipse", "zslm") + GREYBOX + every_map.DATA_DRIVEN + every_map.MLP + every_map.TURBINE
 
 
 def measure(families=FAMILIES) -> dict[str, dict[str, dict]]:
@@ -49,22 +49,16 @@ def measure(families=FAMILIES) -> dict[str, dict[str, dict]]:
         if fam in families:
             for path in COMPRESSOR_MAPS:
                 m = read_map(path)
-                fit = get_family(fam).fit(m) if direction == "II" else get_family(fam).fit(m, direction)
-                out.setdefault(fam, {})[path.stem] = every_map.fit_row(fit, m, output)
+                out.setdefault(fam, {})[path.stem] = every_map.fit_row(get_family(fam).fit(m, direction), m, output)
             print(f"{fam}: {len(COMPRESSOR_MAPS)} maps", file=sys.stderr)
     greybox = [f for f in GREYBOX if f in families]
     for r in accuracy_rows(COMPRESSOR_MAPS, greybox) if greybox else []:
         if r.get("error"):
             raise RuntimeError(f"{r['family']} on {r['map']}: {r['error']}")
         out.setdefault(r["family"], {})[r["map"]] = every_map.accuracy_table_row(r)
-    for fam in (f for f in every_map.TURBINE if f in families):
-        from jturbo.turbine import get_family as get_turbine
-
+    if any(f in families for f in every_map.TURBINE):  # (all turbine families: one shared set of fits)
         every_map.turbine_map_names()
-        for path in TURBINE_MAPS:
-            m = read_map(path)
-            out.setdefault(fam, {})[path.stem] = every_map.turbine_row(get_turbine(fam).fit(m), m)
-        print(f"{fam}: {len(TURBINE_MAPS)} turbine maps", file=sys.stderr)
+        out.update({f: rows for f, rows in every_map.turbine_rows().items() if f in families})
     if any(f in families for f in every_map.DATA_DRIVEN):
         out.update({f: rows for f, rows in every_map.data_driven_rows().items() if f in families})
     if any(f in families for f in every_map.MLP):

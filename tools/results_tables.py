@@ -28,7 +28,6 @@ REPO = Path(__file__).resolve().parents[1]
 EXPECTED = REPO / "tests" / "expected"
 DOCS = REPO / "docs"
 BLOCK = re.compile(r"^<!-- results: (?P<name>[\w-]+) -->\n(?P<body>.*?)^<!-- /results: (?P=name) -->$", re.M | re.S)
-GREYBOX = ("canova", "canova_staged", "jensen_kristensen", "mueller")
 
 
 def load(name: str) -> dict:
@@ -42,10 +41,15 @@ def greybox_accuracy() -> str:
     d = load("every_map_compressor")
     rows = []
     for stem in d["maps"]:
-        for fam in GREYBOX:
-            r = d["families"][fam][stem]
-            rows.append({"map": stem, "family": fam, "error": None, **r})
+        for fam in greybox_families(d):
+            rows.append({"map": stem, "family": fam, "error": None, **d["families"][fam][stem]})
     return markdown_table(rows)
+
+
+def greybox_families(d: dict) -> list[str]:
+    """The families of the every-map file whose rows carry the whole accuracy table (the grey boxes: their
+    rows come from :func:`jturbo.lab.accuracy_table.accuracy_rows`, with means, maxima and the NaN flag)."""
+    return [f for f, per in d["families"].items() if all("ratio_max_pct" in r for r in per.values())]
 
 
 def penalised_gt35v() -> str:

@@ -13,6 +13,7 @@ turbines) computes its rows from the fits it runs and calls :func:`mismatches`.
 
 from __future__ import annotations
 
+import functools
 import json
 
 import numpy as np
@@ -53,6 +54,22 @@ def turbine_map_names() -> list[str]:
     names = [p.stem for p in TURBINE_MAPS]
     assert tuple(names) == EXPECTED_TURBINE_MAPS == tuple(sorted(n[:-4] for n in TURBINE_NAMES)), names
     return names
+
+
+@functools.cache
+def turbine_fits() -> dict:
+    """{family: {map stem: (fit, map)}} of :data:`TURBINE` on every canonical turbine map (Model I), made once
+    per process (the every-map test and the NPSS checks share them)."""
+    from jturbo.io import read_map
+    from jturbo.turbine import get_family
+
+    maps = {p.stem: read_map(p) for p in TURBINE_MAPS}
+    return {f: {k: (get_family(f).fit(m), m) for k, m in maps.items()} for f in TURBINE}
+
+
+def turbine_rows() -> dict[str, dict[str, dict]]:
+    """{family: {map stem: row}} of :func:`turbine_fits`."""
+    return {f: {k: turbine_row(fit, m) for k, (fit, m) in per.items()} for f, per in turbine_fits().items()}
 
 
 def turbine_row(fit, m) -> dict:

@@ -91,3 +91,32 @@ def test_extrapolation_to_20_krpm_and_zero_flow_is_physical(family, speeds):
     rows = {r["check"]: r for r in sanity_scores(fit, m, speed_min=20000.0)}
     failed.update({c: rows[c]["message"] for c in SANITY_ITEMS if rows[c]["passed"] is not True})
     assert not failed, failed
+
+
+def _greybox_table_script():
+    import importlib.util
+
+    from testpaths import REPO
+
+    spec = importlib.util.spec_from_file_location("greybox_table", REPO / "fits" / "compressor_greybox_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_greybox_table_script_writes_only_a_new_file(tmp_path, gt35v_path, capsys):
+    """fits/compressor_greybox_table.py: an existing --out is refused before any fit (exit 2, file kept); a
+    new one gets the printed table, one row per family, for the maps of --maps."""
+    script = _greybox_table_script()
+    kept = tmp_path / "mine.md"
+    kept.write_text("my notes\n")
+    assert script.main(["--out", str(kept)]) == 2
+    assert kept.read_text() == "my notes\n" and "exists" in capsys.readouterr().err
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    (maps / gt35v_path.name).write_bytes(gt35v_path.read_bytes())
+    out = tmp_path / "table.md"
+    assert script.main(["--maps", str(maps), "--out", str(out)]) == 0
+    rows = [ln for ln in out.read_text().splitlines() if ln.startswith("| gt35v_compressor |")]
+    assert [ln.split("|")[2].strip() for ln in rows] == list(FAMILIES)
+    assert out.read_text() in capsys.readouterr().out

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import functools
 import sys
 
 import numpy as np
 import pytest
-from testpaths import REPO, TURBINE_MAPS
+from testpaths import REPO
 from turbine_data import NPSS_TURBINES, TURBOTOOLS
 
 import jturbo
@@ -58,9 +57,8 @@ def test_npss_turbine_maps(path):
     """The NPSS axial turbines: finite predictions, nominal scales named, and the acceptance ceilings (choked
     axial turbines: the flow varies by < 10 % over the map; efficiency fits to ~0.5 points). The per-map
     ceilings of the results file: the next test."""
-    m = read_map(path)
     for name in ("canova_turbine", "jk_effective_area"):
-        fit = every_map_fits()[name][path.stem]
+        fit, m = every_map.turbine_fits()[name][path.stem]
         assert fit.converged, fit.notes
         q = fit.predict_mass_flow(m.speed, m.expansion_ratio)
         e = fit.predict_efficiency(m.speed, m.expansion_ratio)
@@ -70,20 +68,13 @@ def test_npss_turbine_maps(path):
         assert {"speed_rpm", "radius_m"} <= set(fit.nominal)
 
 
-@functools.cache
-def every_map_fits() -> dict:
-    """{family: {map stem: fit}} of the fixed-geometry turbine families on every canonical turbine map."""
-    return {f: {p.stem: get_family(f).fit(read_map(p)) for p in TURBINE_MAPS} for f in every_map.TURBINE}
-
-
 def test_every_canonical_turbine_map_with_every_fixed_geometry_family():
     """The 5 canonical turbine maps (the list asserted by name) with canova_turbine, canova_turbine_staged,
     jk_effective_area and mlp_turbine: convergence and in-map flow / efficiency RMS against
     tests/expected/every_map_compressor.json (ceiling 1.2 x measured, floor 0.05)."""
     names = every_map.turbine_map_names()
     bad = []
-    for fam, fits in every_map_fits().items():
-        assert list(fits) == names, fam
-        rows = {k: every_map.turbine_row(fit, read_map(TURBINE_MAPS[names.index(k)])) for k, fit in fits.items()}
+    for fam, rows in every_map.turbine_rows().items():
+        assert list(rows) == names, fam
         bad += every_map.mismatches(fam, rows)
     assert not bad, "\n".join(bad)
