@@ -93,3 +93,15 @@ def skip_reason_for_error(exc: BaseException | None, excluded: dict[Path, str]) 
             return reason
         exc = exc.__cause__ or exc.__context__
     return None
+
+
+def load_script(relative: str, name: str | None = None):
+    """The repository script ``relative`` (e.g. ``"fits/compressor_greybox_table.py"``) imported as a module, so
+    a test can call its ``main(argv)`` in-process."""
+    import importlib.util
+
+    path = REPO / relative
+    spec = importlib.util.spec_from_file_location(name or path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

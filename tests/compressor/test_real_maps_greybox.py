@@ -8,7 +8,7 @@ import pytest
 import greybox_cache as cache
 import greybox_checks as checks
 import every_map
-from testpaths import COMPRESSOR_MAPS
+from testpaths import COMPRESSOR_MAPS, load_script
 from jturbo.api import in_map_metrics
 from jturbo.compressor import scales as sc
 from jturbo.compressor.mueller import line_coefficients
@@ -93,21 +93,10 @@ def test_extrapolation_to_20_krpm_and_zero_flow_is_physical(family, speeds):
     assert not failed, failed
 
 
-def _greybox_table_script():
-    import importlib.util
-
-    from testpaths import REPO
-
-    spec = importlib.util.spec_from_file_location("greybox_table", REPO / "fits" / "compressor_greybox_table.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_greybox_table_script_writes_only_a_new_file(tmp_path, gt35v_path, capsys):
     """fits/compressor_greybox_table.py: an existing --out is refused before any fit (exit 2, file kept); a
     new one gets the printed table, one row per family, for the maps of --maps."""
-    script = _greybox_table_script()
+    script = load_script("fits/compressor_greybox_table.py")
     kept = tmp_path / "mine.md"
     kept.write_text("my notes\n")
     assert script.main(["--out", str(kept)]) == 2
