@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import pytest
 
-from testpaths import ENGINE, REPO
+from testpaths import ENGINE, JAX_CACHE
 
 HD = ENGINE / "hd_diesel_6cyl_1500rpm"
 MAX_STEPS = 20
@@ -37,7 +37,7 @@ def run_cycle_cli(argv):
 
     out, err = io.StringIO(), io.StringIO()
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("JTURBO_JAX_CACHE", str(REPO / ".pytest_cache" / "jturbo-jax"))
+        mp.setenv("JTURBO_JAX_CACHE", str(JAX_CACHE))
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             code = main(["cycle", *[str(a) for a in argv]])
     return code, out.getvalue(), err.getvalue()

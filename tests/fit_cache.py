@@ -17,7 +17,7 @@ import jturbo
 from jturbo.cli.compare import enable_compilation_cache
 from jturbo.compressor import registry as compressor_registry
 from jturbo.turbine import registry as turbine_registry
-from testpaths import CANONICAL
+from testpaths import CANONICAL, JAX_CACHE
 
 COMPRESSOR_MAP = CANONICAL / "gt35v_compressor.csv"
 TURBINE_MAP = CANONICAL / "turbotools_fixed_turbine.csv"
@@ -36,7 +36,7 @@ def family_params(names=ALL_FAMILIES):
 
     return [pytest.param(n, marks=pytest.mark.slow) if n in DATA_DRIVEN else n for n in names]
 
-enable_compilation_cache(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jturbo-jax")
+enable_compilation_cache(JAX_CACHE)
 
 
 def kind_of_family(name: str) -> str:

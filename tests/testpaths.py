@@ -13,9 +13,26 @@ tests that need it skip with that reason (hooks in ``tests/conftest.py``).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def _jax_cache() -> Path:
+    """The suite's persistent compilation cache: ``$JTURBO_TEST_JAX_CACHE`` if set, else
+    ``${XDG_CACHE_HOME:-~/.cache}/jturbo/test-jax`` — outside the clone, so a fresh clone on a machine that
+    ran the suite before (a developer's, a CI runner that keeps its home) loads what an earlier run compiled;
+    a separate folder from the library's own ``~/.cache/jturbo/jax``. Entries are keyed by the program, the
+    JAX/jaxlib versions, the backend and the XLA flags, so a stale entry is never loaded."""
+    if os.environ.get("JTURBO_TEST_JAX_CACHE"):
+        return Path(os.environ["JTURBO_TEST_JAX_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "jturbo" / "test-jax"
+
+
+#: where the suite's compiled programs go (every test module, subprocess and notebook kernel of the suite)
+JAX_CACHE = _jax_cache()
 DATA = REPO / "data"
 CANONICAL = DATA / "maps" / "canonical"
 ENGINE = DATA / "engine"

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from testpaths import CANONICAL, REPO
+from testpaths import CANONICAL, JAX_CACHE, REPO
 
 from jturbo.cli import _COMMANDS, main
 from jturbo.compressor import family_names
@@ -26,7 +26,7 @@ METRIC_KEYS = ["family", "protocol", "output", "mean_pct", "std_pct", "rms_pct",
                "message", "converged", "n_fits", "value"]
 SANITY_KEYS = ["family", "check", "value", "passed", "status", "message"]
 GT35V = CANONICAL / "gt35v_compressor.csv"
-CACHE = REPO / ".pytest_cache" / "jturbo-jax"
+CACHE = JAX_CACHE
 #: the measured results of the acceptance run, with their bounds (tools/expected_compare.py writes it)
 EXPECTED = REPO / "tests" / "expected" / "compare_gt35v.json"
 

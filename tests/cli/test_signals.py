@@ -20,16 +20,15 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import psutil
 import pytest
-from testpaths import CANONICAL, REPO
+from testpaths import CANONICAL, JAX_CACHE, REPO
 
 from jturbo.io import output_folder as of
 
 GT35V = CANONICAL / "gt35v_compressor.csv"
-CACHE = REPO / ".pytest_cache" / "jturbo-jax"
+CACHE = JAX_CACHE
 
 
 def env():

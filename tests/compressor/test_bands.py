@@ -18,13 +18,14 @@ from jturbo.cli.compare import enable_compilation_cache
 from jturbo.compressor import CompressorFit, get_family
 from jturbo.compressor import bands as bd
 from jturbo.compressor.scales import mach
+from testpaths import JAX_CACHE
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "lab"))
 from greybox_truth import SPEEDS, synthetic_map, truth  # noqa: E402
 from lab_families import M0, Quadratic  # noqa: E402
 from lab_families import synthetic_map as quadratic_map  # noqa: E402
 
-enable_compilation_cache(Path(__file__).resolve().parents[2] / ".pytest_cache" / "jturbo-jax")
+enable_compilation_cache(JAX_CACHE)
 
 NOISE_PR, NOISE_EFF = 0.01, 0.005
 SEEDS = (1, 2, 3)

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from cycle_fit import MAX_STEPS, cli_calibration
-from testpaths import ENGINE
+from testpaths import ENGINE, JAX_CACHE
 
 from jturbo.combustion import geometry as geo
 from jturbo.engine import calibrate as cal
@@ -26,13 +26,11 @@ CFG = CycleConfig(n_pulses=1, n_axial=2, n_radial=2, step_deg=0.5)  # = the CLI'
 
 @pytest.fixture(scope="module", autouse=True)
 def compilation_cache():
-    """Persistent compilation cache in the repository's .pytest_cache: a second run of this module loads the
+    """The suite's persistent compilation cache (testpaths.JAX_CACHE): a second run of this module loads the
     compiled fit instead of compiling it again (minutes on a loaded 2-core machine)."""
-    from testpaths import REPO
-
     from jturbo.cli.compare import enable_compilation_cache
 
-    enable_compilation_cache(REPO / ".pytest_cache" / "jturbo-jax")
+    enable_compilation_cache(JAX_CACHE)
 
 
 @pytest.fixture(scope="module")

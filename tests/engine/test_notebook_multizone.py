@@ -6,7 +6,7 @@ import re
 
 import pytest
 from notebook_run import run_notebook
-from testpaths import REPO
+from testpaths import JAX_CACHE, REPO
 
 NOTEBOOK = REPO / "notebooks" / "multizone_diesel.ipynb"
 
@@ -14,7 +14,7 @@ NOTEBOOK = REPO / "notebooks" / "multizone_diesel.ipynb"
 @pytest.mark.slow
 def test_notebook_executes(monkeypatch):
     # the kernel inherits the environment: share the compilation cache of tests/engine/test_calibrate.py
-    monkeypatch.setenv("JTURBO_JAX_CACHE", str(REPO / ".pytest_cache" / "jturbo-jax"))
+    monkeypatch.setenv("JTURBO_JAX_CACHE", str(JAX_CACHE))
     # generous cell timeout: the calibration cell compiles the cycle's Jacobian inside the LM loop
     # (a minute or two on an idle 2-core machine, several times that on a loaded one)
     run = run_notebook(NOTEBOOK, NOTEBOOK.parent, timeout=1500)

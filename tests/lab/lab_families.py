@@ -15,7 +15,6 @@ below ``nan_below`` (a model that is undefined outside the map); ``Spy`` records
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import ClassVar
 
 import jax.numpy as jnp
@@ -25,11 +24,12 @@ from jturbo.cli.compare import enable_compilation_cache
 from jturbo.compressor import scales as sc
 from jturbo.compressor.base import AbstractCompressorFamily
 from jturbo.maps import CompressorMap, MapMeta
+from testpaths import JAX_CACHE
 
 M0 = 0.1
 
-#: the lab test files share compiled solvers through JAX's persistent cache (ignored by git)
-enable_compilation_cache(Path(__file__).resolve().parents[2] / ".pytest_cache" / "jturbo-jax")
+#: the lab test files share compiled solvers through the suite's persistent cache (testpaths.JAX_CACHE)
+enable_compilation_cache(JAX_CACHE)
 
 
 def head(flow, ma):

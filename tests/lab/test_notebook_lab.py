@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from notebook_run import run_notebook
-from testpaths import REPO
+from testpaths import JAX_CACHE, REPO
 
 NOTEBOOK = REPO / "notebooks" / "extrapolation_lab.ipynb"
-CACHE = REPO / ".pytest_cache" / "jturbo-jax"
+CACHE = JAX_CACHE
 
 
 def test_extrapolation_lab_notebook_executes(monkeypatch, tmp_path):
