@@ -143,6 +143,7 @@ nav:
       - Prediction bands (2026-12-22): notes/2026-12-22-prediction-bands.md
       - Family contract (2026-12-22): notes/2026-12-22-family-contract.md
       - Guard tests (2026-12-22): notes/2026-12-22-guard-tests.md
+      - Suite time (2026-12-22): notes/2026-12-22-suite-time.md
       - XLA crash, the memory-map limit (2026-12-22): notes/2026-12-22-xla-crash.md
       - Solver options, pool, padding, caches (2026-12-22): notes/2026-12-22-architecture.md
       - Data copy: notes/data_copy.md

@@ -9,7 +9,8 @@ For each target it runs that target's accuracy tests (:data:`TARGETS`: the famil
 every-map test, its notebook numbers where they are cheap; never the family-contract regression guard,
 which records parameters to 1e-9 and would catch any change trivially) once with the model mutated by the
 pytest plugin ``tools/mutation_plugin.py`` (every fitted parameter x ``--factor``; for ``wiebe`` the
-reported fit), and prints a table: how many tests ran, how many failed. A target whose mutation no test
+reported fit; for ``compensator`` its reference voltage; ``ranking`` swaps the lab's first two
+families), and prints a table: how many tests ran, how many failed. A target whose mutation no test
 notices (0 failed) is listed as SURVIVED and the command exits 1. The result of the last full run is in
 ``docs/notes/2026-12-22-guard-tests.md``.
 """
@@ -49,6 +50,9 @@ TARGETS: dict[str, list[str]] = {
     "vgt_nozzle": ["tests/turbine/test_turbine_nozzles.py"],
     "mlp_turbine": ["tests/turbine/test_turbine_mlp.py"] + TURBINE,
     "wiebe": ["tests/combustion/test_wiebe_fit.py"],
+    "compensator": ["tests/actuator/test_actuator_control.py",
+                    "tests/mvem/test_boost_loop.py::test_voltage_drop_compensated_mean_error_within_1_kPa"],
+    "ranking": ["tests/lab/test_ranking_rule.py", "tests/lab/test_degenerate.py"],
 }
 SUMMARY = re.compile(r"(\d+) (passed|failed|error|errors|skipped|xfailed|xpassed|deselected)")
 
