@@ -24,7 +24,7 @@ demo: $(STAMP)
 # pytest first: the notebook tests save the executed notebooks that the docs build shows (docs/development.md)
 test: $(STAMP)
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest -n 2 --dist loadgroup -q -m "not manual"
+	$(PY) -m pytest -n 2 --dist loadfile -q -m "not manual"
 	$(VENV)/bin/mkdocs build --strict
 
 # the site: executes a notebook only when build/notebooks/ has no copy of its committed version
@@ -35,7 +35,7 @@ docs-build: $(STAMP)
 	$(VENV)/bin/mkdocs build --strict
 
 test-all: $(STAMP)
-	$(PY) -m pytest -n 2 --dist loadgroup -q
+	$(PY) -m pytest -n 2 --dist loadfile -q
 
 bench: $(STAMP)
 	$(PY) benchmarks/batch_fit.py

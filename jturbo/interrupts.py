@@ -40,6 +40,30 @@ class Interrupted(BaseException):
         return 128 + self.signum
 
 
+def interrupted_in(exc: BaseException | None) -> "Interrupted | None":
+    """The :class:`Interrupted` in ``exc``'s chain of causes and contexts, or None.
+
+    A signal handler that raises while Python code runs inside a C call (e.g. NumPy calling back into a
+    Python method of a JAX dtype) leaves that C function returning a result with an exception set, and
+    CPython replaces the exception by a ``SystemError`` whose cause is the :class:`Interrupted`: an
+    ``except Exception`` block that records a failure would swallow the signal."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, Interrupted):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def reraise_if_interrupted(exc: BaseException) -> None:
+    """Raise the :class:`Interrupted` hidden in ``exc``'s chain (:func:`interrupted_in`), if any; call it first
+    in an ``except Exception`` block that records a failure instead of stopping."""
+    hidden = interrupted_in(exc)
+    if hidden is not None:
+        raise hidden
+
+
 def signal_name(signum: int) -> str:
     try:
         return signal.Signals(signum).name

@@ -45,41 +45,8 @@ def gt35v_path() -> Path:
     return CANONICAL / "gt35v_compressor.csv"
 
 
-#: test files that compile the same programs (the same fits, models and solvers), run by one xdist worker one
-#: after the other (``--dist loadgroup``), so the later files reuse the first one's compiled programs in
-#: memory instead of tracing, lowering and compiling them again in the other worker at the same time
-#: (measured: test_family_contract then test_fit_all_families in one process 271 s, the two in two workers
-#: at once 404 s of test time; docs/notes/2026-12-22-suite-time.md). Notebook tests run in a kernel of
-#: their own and are never grouped. A folder name groups every test file under it.
-SHARED_PROGRAMS = {
-    "map_fits": ("test_family_contract.py", "cli/test_fit_all_families.py", "test_predict_traceable.py",
-                 "regression/test_family_numbers.py", "plot/test_figure_honesty.py",
-                 "compressor/test_unfitted_efficiency.py", "compressor/test_mls.py", "compressor/test_mls_mlp.py",
-                 "compressor/test_hybrid.py", "compressor/test_mlp.py", "compressor/test_mlp_lm.py",
-                 "compressor/test_every_map_data_driven.py"),
-    "engine_point": ("engine_point",),
-    "mvem": ("mvem",),
-    "actuator": ("actuator",),
-    "turbine": ("turbine",),
-}
-
-
-def shared_program_group(path: Path) -> str:
-    """The xdist group of a test file: its :data:`SHARED_PROGRAMS` group, else the file itself (as
-    ``--dist loadfile``)."""
-    rel = path.resolve().relative_to(REPO / "tests").as_posix()
-    if not path.name.startswith("test_notebook"):
-        for group, members in SHARED_PROGRAMS.items():
-            if any(rel == m or rel.startswith(m + "/") for m in members):
-                return group
-    return rel
-
-
 def pytest_collection_modifyitems(items):
-    """Each test gets its :func:`shared_program_group` (used by ``--dist loadgroup``); a test parametrised with a
-    data file left out of the repository for its licence skips, naming why."""
-    for item in items:
-        item.add_marker(pytest.mark.xdist_group(shared_program_group(Path(item.path))))
+    """A test parametrised with a data file left out of the repository for its licence skips, naming why."""
     if not EXCLUDED:
         return
     for item in items:

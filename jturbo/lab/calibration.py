@@ -36,6 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from jturbo.compressor import bands as bd
+from jturbo.interrupts import reraise_if_interrupted
 from jturbo.maps import AbstractMap, CompressorMap
 
 LEVEL = bd.LEVEL
@@ -105,6 +106,7 @@ def band_rows(run, m: AbstractMap, plans: dict, level: float = LEVEL, row=None) 
         records = _records(run, m, level)
         rec_msg = "" if records else "no loso protocol in this comparison: discrepancy 0 (in-map noise and parameters only)"
     except Exception as e:  # noqa: BLE001 - a band that cannot be computed is a row saying why
+        reraise_if_interrupted(e)
         records, rec_msg = {}, f"the loso residual records raised {type(e).__name__}: {e}"
     for p in BAND_PROTOCOLS:
         plan = plans.get(p)
@@ -138,6 +140,7 @@ def band_rows(run, m: AbstractMap, plans: dict, level: float = LEVEL, row=None) 
                     for a, v in zip(acc["efficiency"], (lo, hi, eff[sel], np.ones(int(sel.sum())))):
                         a.append(v)
         except Exception as e:  # noqa: BLE001
+            reraise_if_interrupted(e)
             msg = f"the bands raised {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
             for o in outs:
                 add(p, o, "failed", msg, n_fits=len(folds))

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from jturbo.errors import JturboError
+from jturbo.interrupts import reraise_if_interrupted
 from jturbo.family import AbstractFamily
 from jturbo.lab import judge
 from jturbo.lab.protocols import POINT_PROTOCOLS, Plan, Split, plans as make_plans, resolve_protocols
@@ -112,6 +113,7 @@ def resolve_families(kind: str, spec="all") -> list[FamilyEntry]:
                 opts = lab_options(kind, name)
                 entry = FamilyEntry(name, registry_for(kind).get_family(name, **opts), by_name=True, options=opts)
             except Exception as e:  # a broken family module must not stop the comparison
+                reraise_if_interrupted(e)
                 entry = FamilyEntry(name, None, f"could not build the family: {type(e).__name__}: {e}", True)
         if name in seen:
             continue
@@ -250,6 +252,10 @@ class Comparison:
 
 # ---- running the fits ---------------------------------------------------------------------------------
 def _message(e: BaseException) -> str:
+    """One line saying what a failed step raised. Every place that records a failure formats it here first,
+    so a signal hidden in ``e`` (:func:`jturbo.interrupts.reraise_if_interrupted`) stops the comparison
+    instead of being recorded as a failed fit."""
+    reraise_if_interrupted(e)
     text = str(e).strip().splitlines()
     return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
 
@@ -391,6 +397,7 @@ def _judge_protocol(run: FamilyRun, m: AbstractMap, protocol: str, plan: Plan, n
             try:
                 cache[key] = judge.pointwise_errors(ff.fit, m, norm)
             except Exception as e:
+                reraise_if_interrupted(e)
                 cache[key] = e
         errs = cache[key]
         if isinstance(errs, Exception):
