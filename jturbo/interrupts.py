@@ -40,8 +40,9 @@ class Interrupted(BaseException):
         return 128 + self.signum
 
 
-def interrupted_in(exc: BaseException | None) -> "Interrupted | None":
-    """The :class:`Interrupted` in ``exc``'s chain of causes and contexts, or None.
+def interrupted_in(exc: BaseException | None) -> BaseException | None:
+    """The :class:`Interrupted` (or, without :func:`handle_signals`, the ``KeyboardInterrupt``) in ``exc``'s
+    chain of causes and contexts, or None.
 
     A signal handler that raises while Python code runs inside a C call (e.g. NumPy calling back into a
     Python method of a JAX dtype) leaves that C function returning a result with an exception set, and
@@ -49,7 +50,7 @@ def interrupted_in(exc: BaseException | None) -> "Interrupted | None":
     ``except Exception`` block that records a failure would swallow the signal."""
     seen = set()
     while exc is not None and id(exc) not in seen:
-        if isinstance(exc, Interrupted):
+        if isinstance(exc, (Interrupted, KeyboardInterrupt)):
             return exc
         seen.add(id(exc))
         exc = exc.__cause__ or exc.__context__
@@ -57,7 +58,7 @@ def interrupted_in(exc: BaseException | None) -> "Interrupted | None":
 
 
 def reraise_if_interrupted(exc: BaseException) -> None:
-    """Raise the :class:`Interrupted` hidden in ``exc``'s chain (:func:`interrupted_in`), if any; call it first
+    """Raise the signal's exception hidden in ``exc``'s chain (:func:`interrupted_in`), if any; call it first
     in an ``except Exception`` block that records a failure instead of stopping."""
     hidden = interrupted_in(exc)
     if hidden is not None:

@@ -34,6 +34,13 @@ def test_interrupted_found_through_cause_and_context():
     except ValueError as v:
         assert interrupted_in(v).signum == signal.SIGINT
     assert interrupted_in(ValueError("plain")) is None
+    try:  # the Python API (no jturbo signal handler): Ctrl-C is a KeyboardInterrupt
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as k:
+            raise SystemError("returned a result with an exception set") from k
+    except SystemError as e:
+        assert isinstance(interrupted_in(e), KeyboardInterrupt)
     reraise_if_interrupted(ValueError("plain"))  # no signal: nothing raised
 
 

@@ -20,8 +20,8 @@ import numpy as np
 import pandas as pd
 
 from jturbo.errors import JturboError
-from jturbo.interrupts import reraise_if_interrupted
 from jturbo.family import AbstractFamily
+from jturbo.interrupts import reraise_if_interrupted
 from jturbo.lab import judge
 from jturbo.lab.protocols import POINT_PROTOCOLS, Plan, Split, plans as make_plans, resolve_protocols
 from jturbo.maps import AbstractMap
