@@ -5,16 +5,10 @@ ignores ``build/``), stamped with the SHA-256 of the committed notebook it was r
 these copies (``tools/docs_hooks.py``), so ``make test`` executes each notebook once, for the test and the
 site together; the docs build executes only a notebook whose copy is missing or was run from an older
 version of it (docs/development.md, "Notebooks in the site").
-
-The kernel compiles into the suite's persistent cache (:data:`testpaths.JAX_CACHE`) through JAX's own
-environment variables (every program it compiles, whether or not the notebook calls a jturbo entry point
-that switches the cache on), so a notebook loads what the tests compiled before it, and a later run of the
-suite loads what the notebook compiled.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
 import time
@@ -23,8 +17,6 @@ from pathlib import Path
 
 import nbformat
 from nbclient import NotebookClient
-
-from testpaths import JAX_CACHE
 
 REPO = Path(__file__).resolve().parents[1]
 EXECUTED_DIR = REPO / "build" / "notebooks"  # executed copies, read by the docs build
@@ -73,33 +65,14 @@ def save_executed(nb, path: Path) -> Path:
     return copy
 
 
-#: JAX configuration by environment for the notebook kernel: the suite's cache, every program cached
-KERNEL_CACHE_ENV = {"JAX_COMPILATION_CACHE_DIR": str(JAX_CACHE), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-                    "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "-1"}
-
-
-@contextlib.contextmanager
-def _kernel_env(values: dict):
-    """``os.environ`` with ``values`` set while the kernel starts (it inherits the environment), restored after;
-    a variable the developer set already is left as it is."""
-    added = {k: v for k, v in values.items() if k not in os.environ}
-    os.environ.update(added)
-    try:
-        yield
-    finally:
-        for k in added:
-            os.environ.pop(k, None)
-
-
 def run_notebook(path: Path, workdir: Path, timeout: int) -> NotebookRun:
     """Run ``path`` with ``workdir`` as its working folder (``timeout`` seconds per cell); fails the test
     with the first error's name and value if any cell raised. A run without errors saves the executed
     notebook for the docs site (``save_executed``)."""
     nb = nbformat.read(path, as_version=4)
     t0 = time.perf_counter()
-    with _kernel_env(KERNEL_CACHE_ENV):
-        NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                       resources={"metadata": {"path": str(workdir)}}).execute()
+    NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                   resources={"metadata": {"path": str(workdir)}}).execute()
     seconds = time.perf_counter() - t0
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     errors = [o for o in outputs if o.get("output_type") == "error"]

@@ -31,7 +31,7 @@ def _jax_cache() -> Path:
     return Path(base) / "jturbo" / "test-jax"
 
 
-#: where the suite's compiled programs go (every test module, subprocess and notebook kernel of the suite)
+#: where the suite's compiled programs go (the test processes and the commands and kernels they start)
 JAX_CACHE = _jax_cache()
 DATA = REPO / "data"
 CANONICAL = DATA / "maps" / "canonical"
